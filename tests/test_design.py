@@ -444,7 +444,9 @@ def test_tustin_is_the_bilinear_map() -> None:
         w = np.logspace(-1, np.log10(0.9 * np.pi / Ts), 60)
         z = np.exp(1j * w * Ts)
         n = ctrl.order
-        Gd = np.array([ctrl.C @ np.linalg.solve(zk * np.eye(n) - ctrl.A, ctrl.B) + ctrl.D for zk in z])
+        Gd = np.array(
+            [ctrl.C @ np.linalg.solve(zk * np.eye(n) - ctrl.A, ctrl.B) + ctrl.D for zk in z]
+        )
         Gc = r.eval(1j * 2 / Ts * np.tan(w * Ts / 2))
         np.testing.assert_allclose(Gd, Gc, rtol=1e-9, atol=1e-9 * np.abs(Gc).max())
 
@@ -457,9 +459,13 @@ def test_zoh_matches_continuous_step_at_samples() -> None:
         sysc = continuous_controller(TABLE1, name)
         T = np.arange(400) * Ts
         for j in range(4):
-            yc = control.forced_response(sysc, T, np.ones((4, T.size)) * (np.arange(4) == j)[:, None])
+            yc = control.forced_response(
+                sysc, T, np.ones((4, T.size)) * (np.arange(4) == j)[:, None]
+            )
             sysd = control.ss(ctrl.A, ctrl.B, ctrl.C, ctrl.D, Ts)
-            yd = control.forced_response(sysd, T, np.ones((4, T.size)) * (np.arange(4) == j)[:, None])
+            yd = control.forced_response(
+                sysd, T, np.ones((4, T.size)) * (np.arange(4) == j)[:, None]
+            )
             scale = np.abs(yc.outputs).max()
             # control's continuous simulation uses its own matrix exponential per step.
             np.testing.assert_allclose(yd.outputs, yc.outputs, rtol=1e-9, atol=1e-9 * scale)
@@ -546,8 +552,26 @@ def test_export_design_shape(name: str) -> None:
 
 def test_describe_design_lists_everything() -> None:
     text = describe_design(TABLE1, "proposed")
-    for key in ("eta", "K_E", "beta", "alpha", "h =", "g =", "Hm_", "J_", "C_f", "H_YR_", "K_",
-                "Cn11", "Cn12", "Cn21", "Cn22", "C1_", "C2_", "order 11"):
+    for key in (
+        "eta",
+        "K_E",
+        "beta",
+        "alpha",
+        "h =",
+        "g =",
+        "Hm_",
+        "J_",
+        "C_f",
+        "H_YR_",
+        "K_",
+        "Cn11",
+        "Cn12",
+        "Cn21",
+        "Cn22",
+        "C1_",
+        "C2_",
+        "order 11",
+    ):
         assert key in text, key
 
 
