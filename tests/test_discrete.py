@@ -13,7 +13,12 @@ from numba import njit
 from scipy.signal import cont2discrete
 
 from pneutrack.design import CONTROLLERS, build_controller, plant_ss
-from pneutrack.discrete import StateSpaceController, anti_windup_gain, controller_step
+from pneutrack.discrete import (
+    StateSpaceController,
+    _controller_step_generic,
+    anti_windup_gain,
+    controller_step,
+)
 from pneutrack.errors import DesignError
 from pneutrack.params import Rig
 
@@ -75,6 +80,23 @@ def test_compiled_loop_equals_python_steps() -> None:
         compiled = loop(ctrl.S, ctrl.order, ctrl.u_max, W)
         ctrl.reset()
         np.testing.assert_array_equal(compiled, run(ctrl, W))  # same kernel, same arithmetic
+
+
+@pytest.mark.parametrize("aw", [False, True])
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_blocked_kernel_bit_identical_to_reference(name: str, aw: bool) -> None:
+    """The register-blocked kernel keeps every row's summation order: bit-identical."""
+    ctrl = build_controller(RIG, name, anti_windup=aw)
+    n = ctrl.order
+    W = small_inputs(1000, seed=5) * 100.0  # saturates often
+    xa, xb = np.zeros(n), np.zeros(n)
+    ua, ub = np.zeros(2), np.zeros(2)
+    sa, sb = np.zeros(n + 2), np.zeros(n + 2)
+    for k in range(W.shape[0]):
+        controller_step(ctrl.S, n, ctrl.u_max, xa, W[k], ua, sa)
+        _controller_step_generic(ctrl.S, n, ctrl.u_max, xb, W[k], ub, sb)
+        np.testing.assert_array_equal(ua, ub)
+        np.testing.assert_array_equal(xa, xb)
 
 
 # ----------------------------------------------------------------------------------------

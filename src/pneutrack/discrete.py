@@ -7,7 +7,8 @@ input vector ``w = (F_ref - F0, x_ref - x0, F - F0, x - x0)`` to ``u = (u_a, u_b
     xc_{k+1} = A xc_k + B w_k + L (sat(u_k) - (C xc_k + D w_k))     (L = 0 without anti-windup)
 
 The update is one compiled kernel, :func:`controller_step`, called by
-:meth:`StateSpaceController.step` from Python and by the simulator's compiled loop, so what
+:meth:`StateSpaceController.step` from Python (through a three-argument wrapper that
+keeps numba's dispatch cost low) and by the simulator's compiled loop, so what
 the simulator verifies is exactly what the real-time loop runs.
 
 Anti-windup (optional) is the observer form of Astrom and Rundqwist: the saturated
@@ -47,8 +48,87 @@ def controller_step(
     """One controller sample, in place.
 
     ``S`` is the stacked matrix ``[[A, B, L], [C, D, 0]]`` of shape ``(n + 2, n + 4 + 2)``;
-    ``xc`` (n,) is updated, ``u`` (2,) receives the saturated command.
+    ``xc`` (n,) is updated, ``u`` (2,) receives the saturated command, ``scratch``
+    (n + 2,) is workspace (on return ``scratch[:2]`` holds the unsaturated command).
+
+    Every row is accumulated in the same order (state, then w, then the saturation
+    excess), so the result is bit-identical whatever the blocking; state rows are
+    computed four at a time to break the floating-point dependency chain (about twice
+    as fast inside a compiled loop, benchmarks/bench_controller.py).
     """
+    m = u.shape[0]
+    p = w.shape[0]
+    if m != 2:
+        _controller_step_generic(S, n, u_max, xc, w, u, scratch)
+        return
+    a0 = 0.0
+    a1 = 0.0
+    for j in range(n):
+        x = xc[j]
+        a0 += S[n, j] * x
+        a1 += S[n + 1, j] * x
+    for j in range(p):
+        x = w[j]
+        a0 += S[n, n + j] * x
+        a1 += S[n + 1, n + j] * x
+    scratch[0] = a0
+    scratch[1] = a1
+    u[0] = u_max if a0 > u_max else (-u_max if a0 < -u_max else a0)
+    u[1] = u_max if a1 > u_max else (-u_max if a1 < -u_max else a1)
+    d0 = u[0] - a0
+    d1 = u[1] - a1
+    cl = n + p
+    i = 0
+    while i + 4 <= n:
+        b0 = 0.0
+        b1 = 0.0
+        b2 = 0.0
+        b3 = 0.0
+        for j in range(n):
+            x = xc[j]
+            b0 += S[i, j] * x
+            b1 += S[i + 1, j] * x
+            b2 += S[i + 2, j] * x
+            b3 += S[i + 3, j] * x
+        for j in range(p):
+            x = w[j]
+            c = n + j
+            b0 += S[i, c] * x
+            b1 += S[i + 1, c] * x
+            b2 += S[i + 2, c] * x
+            b3 += S[i + 3, c] * x
+        b0 += S[i, cl] * d0
+        b1 += S[i + 1, cl] * d0
+        b2 += S[i + 2, cl] * d0
+        b3 += S[i + 3, cl] * d0
+        b0 += S[i, cl + 1] * d1
+        b1 += S[i + 1, cl + 1] * d1
+        b2 += S[i + 2, cl + 1] * d1
+        b3 += S[i + 3, cl + 1] * d1
+        scratch[2 + i] = b0
+        scratch[3 + i] = b1
+        scratch[4 + i] = b2
+        scratch[5 + i] = b3
+        i += 4
+    while i < n:
+        acc = 0.0
+        for j in range(n):
+            acc += S[i, j] * xc[j]
+        for j in range(p):
+            acc += S[i, n + j] * w[j]
+        acc += S[i, cl] * d0
+        acc += S[i, cl + 1] * d1
+        scratch[2 + i] = acc
+        i += 1
+    for i in range(n):
+        xc[i] = scratch[2 + i]
+
+
+@njit(cache=True, fastmath=False)
+def _controller_step_generic(
+    S: Array, n: int, u_max: float, xc: Array, w: Array, u: Array, scratch: Array
+) -> None:  # pragma: no cover - compiled
+    """:func:`controller_step` for any number of outputs (reference implementation)."""
     m = u.shape[0]
     p = w.shape[0]
     for i in range(m):
@@ -77,6 +157,17 @@ def controller_step(
         xc[i] = scratch[m + i]
 
 
+@njit(cache=True, fastmath=False)
+def _step_packed(S: Array, mem: Array, w: Array) -> None:  # pragma: no cover - compiled
+    """:func:`controller_step` on one packed buffer ``mem = [u_max, u (2), xc (n), scratch (n+2)]``.
+
+    Three arguments instead of seven: the Python-side dispatch cost of numba grows with
+    the number of arguments, and this is the path :meth:`StateSpaceController.step` takes.
+    """
+    n = S.shape[0] - 2
+    controller_step(S, n, mem[0], mem[3 : 3 + n], w, mem[1:3], mem[3 + n :])
+
+
 def anti_windup_gain(A: Array, C: Array) -> Array:
     """Observer gain L (n, 2) with ``A - L C`` Schur stable (steady-state Kalman gain).
 
@@ -93,7 +184,9 @@ def anti_windup_gain(A: Array, C: Array) -> Array:
     try:
         P = solve_discrete_are(A.T, C.T, np.eye(n), np.eye(C.shape[0]))
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise DesignError(f"anti-windup gain: (A, C) of the controller is not detectable ({exc})") from None
+        raise DesignError(
+            f"anti-windup gain: (A, C) of the controller is not detectable ({exc})"
+        ) from None
     L = A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + np.eye(C.shape[0]))
     rho = max(abs(np.linalg.eigvals(A - L @ C)))
     if not rho < 1.0:
@@ -136,6 +229,7 @@ class StateSpaceController:
     _xc: Array = field(init=False, repr=False)
     _u: Array = field(init=False, repr=False)
     _scratch: Array = field(init=False, repr=False)
+    _mem: Array = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         A = np.atleast_2d(np.asarray(self.A, dtype=np.float64))
@@ -146,7 +240,9 @@ class StateSpaceController:
         D = np.asarray(self.D, dtype=np.float64).reshape(2, 4)
         for label, mat in (("A", A), ("B", B), ("C", C), ("D", D)):
             if not np.all(np.isfinite(mat)):
-                raise DesignError(f"controller {self.name!r}: matrix {label} has non-finite entries")
+                raise DesignError(
+                    f"controller {self.name!r}: matrix {label} has non-finite entries"
+                )
         if not self.Ts > 0:
             raise DesignError(f"controller {self.name!r}: Ts = {self.Ts!r} must be > 0 s")
         if not self.u_max > 0:
@@ -160,9 +256,13 @@ class StateSpaceController:
         S[n:, :n] = C
         S[n:, n : n + 4] = D
         self.S = np.ascontiguousarray(S)
-        self._xc = np.zeros(n)
-        self._u = np.zeros(2)
-        self._scratch = np.zeros(n + 2)
+        # One buffer [u_max, u (2), xc (n), scratch (n + 2)] for the 3-argument fast path;
+        # _u, _xc, _scratch are views into it.
+        self._mem = np.zeros(3 + 2 * n + 2)
+        self._mem[0] = self.u_max
+        self._u = self._mem[1:3]
+        self._xc = self._mem[3 : 3 + n]
+        self._scratch = self._mem[3 + n :]
 
     @property
     def order(self) -> int:
@@ -193,20 +293,27 @@ class StateSpaceController:
         if not np.any(target):
             return
         if n == 0:
-            raise DesignError(f"controller {self.name!r} has no state and cannot hold u0 = {target.tolist()}")
+            raise DesignError(
+                f"controller {self.name!r} has no state and cannot hold u0 = {target.tolist()}"
+            )
         M = np.vstack([np.eye(n) - self.A, self.C])
         rhs = np.concatenate([np.zeros(n), target])
         xs, *_ = np.linalg.lstsq(M, rhs, rcond=None)
-        if not np.allclose(M @ xs, rhs, rtol=1e-9, atol=1e-9 * (1.0 + float(np.max(np.abs(target))))):
-            raise DesignError(f"controller {self.name!r} has no steady state with output u0 = {target.tolist()}")
+        atol = 1e-9 * (1.0 + float(np.max(np.abs(target))))
+        if not np.allclose(M @ xs, rhs, rtol=1e-9, atol=atol):
+            raise DesignError(
+                f"controller {self.name!r} has no steady state with output u0 = {target.tolist()}"
+            )
         self._xc[:] = xs
 
     def step(self, w: Array) -> Array:
         """Advance one sample: ``w`` (4,) deviations [N, m, N, m] -> saturated ``u`` (2,) [V].
 
-        The returned array is reused by the next call; copy it to keep it.
+        ``w`` must be a float64 array of shape (4,) (other types trigger a numba
+        recompilation or a typing error). The returned array is reused by the next call;
+        copy it to keep it.
         """
-        controller_step(self.S, self.order, self.u_max, self._xc, w, self._u, self._scratch)
+        _step_packed(self.S, self._mem, w)
         return self._u
 
     def to_dict(self) -> dict[str, object]:
