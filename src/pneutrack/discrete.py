@@ -52,76 +52,62 @@ def controller_step(
     (n + 2,) is workspace (on return ``scratch[:2]`` holds the unsaturated command).
 
     Every row is accumulated in the same order (state, then w, then the saturation
-    excess), so the result is bit-identical whatever the blocking; state rows are
-    computed four at a time to break the floating-point dependency chain (about twice
-    as fast inside a compiled loop, benchmarks/bench_controller.py).
+    excess), so the result is bit-identical to the row-by-row reference
+    :func:`_controller_step_generic`; rows (the two outputs first, then the states) are
+    computed four at a time to break the floating-point dependency chain of each dot
+    product (about twice as fast inside a compiled loop, benchmarks/bench_controller.py).
     """
     m = u.shape[0]
     p = w.shape[0]
     if m != 2:
         _controller_step_generic(S, n, u_max, xc, w, u, scratch)
         return
-    a0 = 0.0
-    a1 = 0.0
-    for j in range(n):
-        x = xc[j]
-        a0 += S[n, j] * x
-        a1 += S[n + 1, j] * x
-    for j in range(p):
-        x = w[j]
-        a0 += S[n, n + j] * x
-        a1 += S[n + 1, n + j] * x
-    scratch[0] = a0
-    scratch[1] = a1
-    u[0] = u_max if a0 > u_max else (-u_max if a0 < -u_max else a0)
-    u[1] = u_max if a1 > u_max else (-u_max if a1 < -u_max else a1)
-    d0 = u[0] - a0
-    d1 = u[1] - a1
-    cl = n + p
-    i = 0
-    while i + 4 <= n:
+    # Pass 1: partial sums S[row, :n+p] . (xc, w) of the virtual rows
+    # r = 0, 1 (outputs, S rows n, n+1) and r = 2 + i (state i, S row i), into scratch[r].
+    # A short last block repeats its last row; the duplicates are discarded.
+    nr = n + 2
+    last = nr - 1
+    r = 0
+    while r < nr:
+        q1 = min(r + 1, last)
+        q2 = min(r + 2, last)
+        q3 = min(r + 3, last)
+        i0 = n + r if r < 2 else r - 2
+        i1 = n + q1 if q1 < 2 else q1 - 2
+        i2 = n + q2 if q2 < 2 else q2 - 2
+        i3 = n + q3 if q3 < 2 else q3 - 2
         b0 = 0.0
         b1 = 0.0
         b2 = 0.0
         b3 = 0.0
         for j in range(n):
             x = xc[j]
-            b0 += S[i, j] * x
-            b1 += S[i + 1, j] * x
-            b2 += S[i + 2, j] * x
-            b3 += S[i + 3, j] * x
+            b0 += S[i0, j] * x
+            b1 += S[i1, j] * x
+            b2 += S[i2, j] * x
+            b3 += S[i3, j] * x
         for j in range(p):
             x = w[j]
             c = n + j
-            b0 += S[i, c] * x
-            b1 += S[i + 1, c] * x
-            b2 += S[i + 2, c] * x
-            b3 += S[i + 3, c] * x
-        b0 += S[i, cl] * d0
-        b1 += S[i + 1, cl] * d0
-        b2 += S[i + 2, cl] * d0
-        b3 += S[i + 3, cl] * d0
-        b0 += S[i, cl + 1] * d1
-        b1 += S[i + 1, cl + 1] * d1
-        b2 += S[i + 2, cl + 1] * d1
-        b3 += S[i + 3, cl + 1] * d1
-        scratch[2 + i] = b0
-        scratch[3 + i] = b1
-        scratch[4 + i] = b2
-        scratch[5 + i] = b3
-        i += 4
-    while i < n:
-        acc = 0.0
-        for j in range(n):
-            acc += S[i, j] * xc[j]
-        for j in range(p):
-            acc += S[i, n + j] * w[j]
-        acc += S[i, cl] * d0
-        acc += S[i, cl + 1] * d1
-        scratch[2 + i] = acc
-        i += 1
+            b0 += S[i0, c] * x
+            b1 += S[i1, c] * x
+            b2 += S[i2, c] * x
+            b3 += S[i3, c] * x
+        scratch[r] = b0
+        scratch[q1] = b1
+        scratch[q2] = b2
+        scratch[q3] = b3
+        r += 4
+    # Pass 2: saturate, then add the anti-windup term L (sat(v) - v) to the state rows.
+    a0 = scratch[0]
+    a1 = scratch[1]
+    u[0] = u_max if a0 > u_max else (-u_max if a0 < -u_max else a0)
+    u[1] = u_max if a1 > u_max else (-u_max if a1 < -u_max else a1)
+    d0 = u[0] - a0
+    d1 = u[1] - a1
+    cl = n + p
     for i in range(n):
-        xc[i] = scratch[2 + i]
+        xc[i] = (scratch[2 + i] + S[i, cl] * d0) + S[i, cl + 1] * d1
 
 
 @njit(cache=True, fastmath=False)
