@@ -85,86 +85,95 @@ I_A1, I_A2, I_B, I_FC, I_FS, I_VS, I_M, I_L, I_X0, I_V0 = range(10)
 I_KAPPA, I_R, I_T, I_KP0, I_KQA, I_KQB, I_P10, I_P20, I_PS, I_PATM = range(10, 20)
 I_BCRIT, I_LAM, I_UMAX, I_DB, I_WN, I_ZETA, I_CA, I_CB, I_CLEAK, I_RHO = range(20, 30)
 I_PFLOOR, I_VISCOUS_ONLY = range(30, 32)
-NPP = 32
+# Precomputed reciprocals (divisions dominate the rig's right-hand side).
+I_INV_PS, I_INV_PATM, I_INV_1MB, I_LAM_SLOPE, I_INV_M, I_INV_VS, I_INV_SPAN = range(32, 39)
+NPP = 39
 
 RHO0 = 1.185  # kg/m^3, ISO 6358 reference density at 293.15 K, 100 kPa
 T0_ISO = 293.15  # K
 
 
-@njit(cache=True)
-def _phi(pr: float, b: float, lam: float) -> float:  # pragma: no cover - compiled
-    """ISO 6358 flow function of the pressure ratio pr = P_down / P_up in [0, 1]."""
+@njit(cache=True, inline="always")
+def _phi(pr: float, pp: Array) -> float:  # pragma: no cover - compiled
+    """ISO 6358 flow function of the pressure ratio pr = P_down / P_up in [0, 1].
+
+    1 when choked (pr <= b), sqrt(1 - ((pr - b)/(1 - b))^2) when subsonic, and linear in
+    (1 - pr) above ``laminar_ratio`` (continuous there, finite slope at pr = 1).
+    """
+    b = pp[I_BCRIT]
     if pr <= b:
         return 1.0
-    if pr < lam:
-        z = (pr - b) / (1.0 - b)
+    if pr < pp[I_LAM]:
+        z = (pr - b) * pp[I_INV_1MB]
         return math.sqrt(1.0 - z * z)
-    zl = (lam - b) / (1.0 - b)
-    return math.sqrt(1.0 - zl * zl) * (1.0 - pr) / (1.0 - lam)
+    return (1.0 - pr) * pp[I_LAM_SLOPE]
 
 
-@njit(cache=True)
-def _orifice(c: float, p_from: float, p_to: float, pp: Array) -> float:  # pragma: no cover
-    """Mass flow [kg/s] from p_from to p_to through sonic conductance c [m^3/(s Pa)]."""
-    if c <= 0.0:
-        return 0.0
-    b = pp[I_BCRIT]
-    lam = pp[I_LAM]
-    if p_from >= p_to:
-        return c * pp[I_RHO] * p_from * _phi(p_to / p_from, b, lam)
-    return -c * pp[I_RHO] * p_to * _phi(p_from / p_to, b, lam)
+@njit(cache=True, inline="always")
+def _from_supply(c: float, p: float, pp: Array) -> float:  # pragma: no cover - compiled
+    """Mass flow [kg/s] from the supply into a chamber at p through conductance c."""
+    ps = pp[I_PS]
+    if ps >= p:
+        return c * pp[I_RHO] * ps * _phi(p * pp[I_INV_PS], pp)
+    return -c * pp[I_RHO] * p * _phi(ps / p, pp)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _to_exhaust(c: float, p: float, pp: Array) -> float:  # pragma: no cover - compiled
+    """Mass flow [kg/s] from a chamber at p to the exhaust through conductance c."""
+    pa = pp[I_PATM]
+    if p >= pa:
+        return c * pp[I_RHO] * p * _phi(pa / p, pp)
+    return -c * pp[I_RHO] * pa * _phi(p * pp[I_INV_PATM], pp)
+
+
+@njit(cache=True, inline="always")
 def _opening(s: float, pp: Array) -> float:  # pragma: no cover - compiled
     """Signed main-orifice opening in [-1, 1] for spool position s [V] (dead band removed)."""
     db = pp[I_DB]
-    um = pp[I_UMAX]
     a = abs(s)
     if a <= db:
         return 0.0
-    o = (a - db) / (um - db)
+    o = (a - db) * pp[I_INV_SPAN]
     if o > 1.0:
         o = 1.0
     return o if s > 0 else -o
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _chamber_flows_rig(s: float, c_max: float, p1: float, p2: float, pp: Array) -> tuple[float, float]:  # pragma: no cover
     """Net mass flows into the cap (1) and rod (2) chambers of one cylinder [kg/s]."""
     o = _opening(s, pp)
-    ps = pp[I_PS]
-    pa = pp[I_PATM]
     cl = pp[I_CLEAK]
     sup1 = cl + (c_max * o if o > 0 else 0.0)
     exh1 = cl + (-c_max * o if o < 0 else 0.0)
     sup2 = cl + (-c_max * o if o < 0 else 0.0)
     exh2 = cl + (c_max * o if o > 0 else 0.0)
-    g1 = _orifice(sup1, ps, p1, pp) - _orifice(exh1, p1, pa, pp)
-    g2 = _orifice(sup2, ps, p2, pp) - _orifice(exh2, p2, pa, pp)
+    g1 = _from_supply(sup1, p1, pp) - _to_exhaust(exh1, p1, pp)
+    g2 = _from_supply(sup2, p2, pp) - _to_exhaust(exh2, p2, pp)
     return g1, g2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def force(X: Array, pp: Array) -> float:  # pragma: no cover - compiled
     """Output force F of Eq. (6) [N]."""
     return pp[I_A1] * (X[2] + X[4]) - pp[I_A2] * (X[3] + X[5])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _drive(X: Array, pp: Array) -> float:  # pragma: no cover - compiled
     """Net pressure force on the moving mass, F_b - F_a [N] (Eq. 5 without friction)."""
     return pp[I_A1] * (X[4] - X[2]) - pp[I_A2] * (X[5] - X[3])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _breakaway(kind: int, pp: Array) -> float:  # pragma: no cover - compiled
     if pp[I_VISCOUS_ONLY] != 0.0:
         return 0.0
     return pp[I_FS] if kind == RIG else pp[I_FC]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rhs(kind: int, pp: Array, X: Array, u: Array, mode: int, dX: Array) -> None:  # pragma: no cover
     """Time derivative of X for valve commands u (2,) [V], in place into dX.
 
@@ -231,12 +240,43 @@ def rhs(kind: int, pp: Array, X: Array, u: Array, mode: int, dX: Array) -> None:
     if pp[I_VISCOUS_ONLY] != 0.0:
         coul = 0.0
     elif kind == RIG:
-        r = v / pp[I_VS]
-        coul = pp[I_FC] + (pp[I_FS] - pp[I_FC]) * math.exp(-r * r)
+        r2 = (v * pp[I_INV_VS]) ** 2
+        # exp underflows (and takes libm's slow path) long before r2 = 700: cut at 40.
+        coul = pp[I_FC] + ((pp[I_FS] - pp[I_FC]) * math.exp(-r2) if r2 < 40.0 else 0.0)
     else:
         coul = pp[I_FC]
     dX[0] = v
-    dX[1] = (fd - pp[I_B] * v - coul * sg) / pp[I_M]
+    dX[1] = (fd - pp[I_B] * v - coul * sg) * pp[I_INV_M]
+
+
+@njit(cache=True)
+def _rk4(
+    kind: int, pp: Array, X: Array, u: Array, h: float, inner: int, sg: float, work: Array
+) -> None:  # pragma: no cover - compiled
+    """One classical RK4 step in place, friction mode ``inner`` and sign ``sg`` held.
+
+    The four stages share one (inlined) call site of :func:`rhs`.
+    """
+    n = X.shape[0]
+    xt = work[4]
+    acc = work[0]
+    k = work[1]
+    for i in range(n):
+        xt[i] = X[i]
+        acc[i] = 0.0
+    for stage in range(4):
+        k[0] = sg
+        rhs(kind, pp, xt, u, inner, k)
+        wgt = 1.0 if (stage == 0 or stage == 3) else 2.0
+        step = h if stage == 2 else 0.5 * h
+        for i in range(n):
+            acc[i] += wgt * k[i]
+            if stage < 3:
+                xt[i] = X[i] + step * k[i]
+    for i in range(n):
+        X[i] += h / 6.0 * acc[i]
+    if inner == 1:
+        X[1] = 0.0
 
 
 @njit(cache=True)
@@ -245,26 +285,40 @@ def plant_step(
 ) -> int:  # pragma: no cover - compiled
     """Advance X by one RK4 step of length h with u held; return the new friction mode.
 
+    A sliding step whose velocity reverses is redone up to the interpolated instant of
+    v = 0 (so the stick event is located to O(h^2), not O(h)); the rest of the step
+    continues stuck, or sliding the other way if the drive exceeds the breakaway force.
     ``work`` is scratch of shape (6, NX).
     """
     n = X.shape[0]
-    k1 = work[0]
-    k2 = work[1]
-    k3 = work[2]
-    k4 = work[3]
-    xt = work[4]
     fb = _breakaway(kind, pp)
     fd = _drive(X, pp)
+    if pp[I_VISCOUS_ONLY] != 0.0:
+        mode = 0
     if mode == 1:
         if abs(fd) > fb:
             mode = 0
         else:
             X[1] = 0.0
     if mode == 1:
-        inner = 1
-        sg = 0.0
+        save = work[5]
+        for i in range(n):
+            save[i] = X[i]
+        _rk4(kind, pp, X, u, h, 1, 0.0, work)
+        fd1 = _drive(X, pp)
+        if abs(fd1) > fb:
+            # Breakaway within the step: stay stuck up to the interpolated instant at
+            # which |F_b - F_a| reaches the breakaway force, then slide.
+            target = fb if fd1 > 0.0 else -fb
+            theta = (target - fd) / (fd1 - fd) if fd1 != fd else 0.0
+            theta = min(max(theta, 0.0), 1.0)
+            for i in range(n):
+                X[i] = save[i]
+            if theta > 0.0:
+                _rk4(kind, pp, X, u, theta * h, 1, 0.0, work)
+            _rk4(kind, pp, X, u, (1.0 - theta) * h, 2, 1.0 if fd1 > 0.0 else -1.0, work)
+            mode = 0
     else:
-        inner = 2
         v0 = X[1]
         if v0 > 0.0:
             sg = 1.0
@@ -272,28 +326,34 @@ def plant_step(
             sg = -1.0
         else:
             sg = 1.0 if fd > 0.0 else -1.0
-    k1[0] = sg
-    rhs(kind, pp, X, u, inner, k1)
-    for i in range(n):
-        xt[i] = X[i] + 0.5 * h * k1[i]
-    k2[0] = sg
-    rhs(kind, pp, xt, u, inner, k2)
-    for i in range(n):
-        xt[i] = X[i] + 0.5 * h * k2[i]
-    k3[0] = sg
-    rhs(kind, pp, xt, u, inner, k3)
-    for i in range(n):
-        xt[i] = X[i] + h * k3[i]
-    k4[0] = sg
-    rhs(kind, pp, xt, u, inner, k4)
-    for i in range(n):
-        X[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    if inner == 1:
-        X[1] = 0.0
-    elif X[1] * sg < 0.0 or (X[1] == 0.0):
-        # The velocity reversed within the step: end it at rest, stick if the drive allows.
-        X[1] = 0.0
-        mode = 1 if abs(_drive(X, pp)) <= fb else 0
+        save = work[5]
+        for i in range(n):
+            save[i] = X[i]
+        _rk4(kind, pp, X, u, h, 2, sg, work)
+        v1 = X[1]
+        if v1 * sg <= 0.0 and pp[I_VISCOUS_ONLY] == 0.0:
+            theta = 1.0
+            if v0 * sg > 0.0:
+                theta = v0 / (v0 - v1)
+            for i in range(n):
+                X[i] = save[i]
+            _rk4(kind, pp, X, u, theta * h, 2, sg, work)
+            X[1] = 0.0
+            fd = _drive(X, pp)
+            rest = (1.0 - theta) * h
+            if abs(fd) <= fb:
+                mode = 1
+                if rest > 0.0:
+                    _rk4(kind, pp, X, u, rest, 1, 0.0, work)
+            else:
+                mode = 0
+                if rest > 0.0:
+                    _rk4(kind, pp, X, u, rest, 2, 1.0 if fd > 0.0 else -1.0, work)
+    # Flush decaying velocities to zero before they turn subnormal (subnormal arithmetic
+    # is ~100x slower, and a spool at rest decays toward 0 as exp(-zeta wn t)).
+    for i in (1, 7, 9):
+        if abs(X[i]) < 1e-150:
+            X[i] = 0.0
     # Hard, inelastic end stops.
     if X[0] < 0.0:
         X[0] = 0.0
@@ -343,7 +403,7 @@ class ValveCalibration:
 
 
 def _psi(p_from: float, p_to: float, rig: Rig) -> float:
-    """Flow per unit conductance [kg/(s m^3/(s Pa))] (pure-Python twin of ``_orifice``)."""
+    """Flow per unit conductance [kg/(s m^3/(s Pa))] (pure-Python twin of ``_from_supply`` and ``_to_exhaust``)."""
     v = rig.valve
     rho = RHO0 * math.sqrt(T0_ISO / rig.paper.T_atm)
     if p_from < p_to:
@@ -544,6 +604,12 @@ def _pack(rig: Rig, kind: int, cal: ValveCalibration | None) -> Array:
         pp[I_CA], pp[I_CB], pp[I_CLEAK] = cal.C_a, cal.C_b, cal.C_leak
     pp[I_RHO] = RHO0 * math.sqrt(T0_ISO / p.T_atm)
     pp[I_PFLOOR] = 0.05 * s.P_atm
+    pp[I_INV_PS], pp[I_INV_PATM] = 1.0 / s.P_s, 1.0 / s.P_atm
+    pp[I_INV_1MB] = 1.0 / (1.0 - v.b)
+    zl = (v.laminar_ratio - v.b) / (1.0 - v.b)
+    pp[I_LAM_SLOPE] = math.sqrt(1.0 - zl * zl) / (1.0 - v.laminar_ratio)
+    pp[I_INV_M], pp[I_INV_VS] = 1.0 / p.M, 1.0 / f.v_s
+    pp[I_INV_SPAN] = 1.0 / (v.u_max - v.dead_band)
     return pp
 
 

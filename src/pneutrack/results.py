@@ -1,0 +1,214 @@
+"""Saving and loading runs: atomic files, the CSV log, the manifest, run directories.
+
+A run directory holds everything needed to rebuild its report without re-running::
+
+    DIR/rig.toml        the complete rig (every table, SI)
+    DIR/scenario.toml   the scenario as run (when there is one)
+    DIR/controller.json the discrete controller's matrices and settings
+    DIR/log.csv         one row per control sample, columns of pneutrack.sim.CHANNELS, SI
+    DIR/manifest.json   version, command line, seed, plant, controller, how the run ended
+
+Every file is written to a temporary name in the same directory and renamed into place,
+so a crash never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pneutrack.errors import ParameterError
+from pneutrack.params import Rig, rig_to_toml
+from pneutrack.sim import CHANNELS, SimResult
+
+__all__ = [
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "write_json",
+    "read_json",
+    "log_csv_text",
+    "write_log_csv",
+    "read_log_csv",
+    "make_manifest",
+    "save_run",
+]
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return p
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write UTF-8 ``text`` to ``path`` atomically."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json(path: str | Path, obj: Any) -> Path:
+    """Write ``obj`` as indented JSON atomically (numpy values converted, NaN -> null)."""
+    return atomic_write_text(path, json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n")
+
+
+def read_json(path: str | Path) -> Any:
+    """Read a JSON file; a missing or malformed file raises ParameterError naming it."""
+    p = Path(path)
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ParameterError(f"{str(p)!r} not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ParameterError(f"{str(p)!r} is not readable JSON: {exc}") from None
+
+
+def log_csv_text(data: NDArray[np.float64], channels: Sequence[str] = CHANNELS, header: bool = True) -> str:
+    """CSV text of time-major samples: a header of channel names, full float precision."""
+    buf = io.StringIO()
+    np.savetxt(
+        buf,
+        np.asarray(data, dtype=np.float64).reshape(-1, len(channels)),
+        delimiter=",",
+        fmt="%.17g",
+        header=",".join(channels) if header else "",
+        comments="",
+    )
+    return buf.getvalue()
+
+
+def write_log_csv(path: str | Path, result: SimResult) -> Path:
+    """``log.csv``: one row per control sample, the columns of ``result.channels``, SI."""
+    return atomic_write_text(path, log_csv_text(result.data, result.channels))
+
+
+def read_log_csv(path: str | Path, meta: dict[str, Any] | None = None) -> SimResult:
+    """Read a ``log.csv`` written by :func:`write_log_csv` (or a chunked real-time log).
+
+    A last line cut short by a crash is dropped.
+
+    Raises
+    ------
+    ParameterError
+        The file is missing, empty, or its header is not a list of channel names.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ParameterError(f"log {str(p)!r} not found") from None
+    lines = text.splitlines()
+    if not lines:
+        raise ParameterError(f"log {str(p)!r} is empty")
+    channels = tuple(c.strip() for c in lines[0].split(","))
+    if "t" not in channels:
+        raise ParameterError(f"log {str(p)!r}: header has no 't' column")
+    rows = []
+    for line in lines[1:]:
+        parts = line.split(",")
+        if len(parts) != len(channels):
+            break
+        try:
+            rows.append([float(v) for v in parts])
+        except ValueError:
+            break
+    data = np.array(rows, dtype=np.float64).reshape(-1, len(channels))
+    return SimResult(data, dict(meta or {}), channels)
+
+
+def make_manifest(
+    *,
+    command: Sequence[str] | None,
+    rig: Rig,
+    seed: int | None,
+    extra: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The manifest of a run: package version, command line, rig, seed, platform."""
+    import numba
+    import scipy
+
+    from pneutrack import __version__
+
+    man: dict[str, Any] = {
+        "pneutrack_version": __version__,
+        "command": list(command) if command is not None else None,
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "numba": numba.__version__,
+        "seed": seed,
+        "rig": rig.to_dict(),
+    }
+    if extra:
+        man.update(extra)
+    return man
+
+
+def save_run(
+    out: str | Path,
+    result: SimResult,
+    *,
+    rig: Rig,
+    seed: int | None,
+    command: Sequence[str] | None,
+    controller: Mapping[str, Any] | None = None,
+    scenario_toml: str | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write a run directory (module docstring); the manifest is written last.
+
+    Returns the directory. Each file is atomic; a directory whose manifest is missing
+    was interrupted while being written.
+    """
+    d = Path(out)
+    d.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(d / "rig.toml", rig_to_toml(rig))
+    if scenario_toml is not None:
+        atomic_write_text(d / "scenario.toml", scenario_toml)
+    if controller is not None:
+        write_json(d / "controller.json", controller)
+    write_log_csv(d / "log.csv", result)
+    man = make_manifest(command=command, rig=rig, seed=seed, extra={**result.meta, **(extra or {})})
+    man["samples"] = len(result)
+    man["channels"] = list(result.channels)
+    write_json(d / "manifest.json", man)
+    return d
