@@ -57,11 +57,9 @@ def controller_step(
     computed four at a time to break the floating-point dependency chain of each dot
     product (about twice as fast inside a compiled loop, benchmarks/bench_controller.py).
     """
-    m = u.shape[0]
     p = w.shape[0]
-    if m != 2:
-        _controller_step_generic(S, n, u_max, xc, w, u, scratch)
-        return
+    # Two outputs only (u has shape (2,)): a fallback branch for other sizes costs ~30 %
+    # inside compiled loops; _controller_step_generic is the general reference.
     # Pass 1: partial sums S[row, :n+p] . (xc, w) of the virtual rows
     # r = 0, 1 (outputs, S rows n, n+1) and r = 2 + i (state i, S row i), into scratch[r].
     # A short last block repeats its last row; the duplicates are discarded.
@@ -114,7 +112,11 @@ def controller_step(
 def _controller_step_generic(
     S: Array, n: int, u_max: float, xc: Array, w: Array, u: Array, scratch: Array
 ) -> None:  # pragma: no cover - compiled
-    """:func:`controller_step` for any number of outputs (reference implementation)."""
+    """Row-by-row reference implementation of :func:`controller_step`, any number of outputs.
+
+    The original kernel, kept as the reference the blocked one is tested against
+    (bit-identical for two outputs) and for benchmarks.
+    """
     m = u.shape[0]
     p = w.shape[0]
     for i in range(m):
