@@ -257,3 +257,10 @@ def test_to_dict_round_trip() -> None:
     )
     W = small_inputs(200, seed=4) * 30.0
     np.testing.assert_array_equal(run(c2, W), run(c, W))
+
+
+def test_changing_u_max_reaches_the_kernel() -> None:
+    """step() reads u_max from its packed buffer: assigning the attribute must update it."""
+    c = build_controller(RIG, "p")
+    c.u_max = 1.0
+    np.testing.assert_array_equal(c.step(np.array([0.0, 0.05, 0.0, 0.0])), [0.0, 1.0])

@@ -1155,13 +1155,14 @@ def describe_design(rig: Rig, name: str = "proposed") -> str:
         f"pneutrack design: controller {name!r}",
         "",
         "Derived quantities (SI)",
-        f"  eta     = {d.eta:.6g} Pa/kg           (Eq. 11)",
-        f"  K_E     = {d.K_E:.6g} N/m             (Eq. 11)",
-        f"  leak    = eta k_p0 = {d.leak:.6g} rad/s (plant pole -{d.leak:.4g}, NOTES trap 3)",
-        f"  beta    = {d.beta:.6g} rad/s          (Eq. 28)",
-        f"  alpha   = {d.alpha:.6g} rad^3/s^3     (Eq. 28), alpha^(1/3) = {d.c:.6g} rad/s",
-        f"  (3 alpha)^(1/3) = {d.c3:.6g} rad/s    (Eq. 29)",
-        f"  omega_f = {d.omega_f:.6g} rad/s        (Eq. 31)",
+        f"  eta             = {d.eta:.6g} Pa/kg   (Eq. 11)",
+        f"  K_E             = {d.K_E:.6g} N/m   (Eq. 11)",
+        f"  eta k_p0        = {d.leak:.6g} rad/s   (leak pole of H, cancelled by Cn; NOTES trap 3)",
+        f"  beta            = {d.beta:.6g} rad/s   (Eq. 28)",
+        f"  alpha           = {d.alpha:.6g} rad^3/s^3   (Eq. 28)",
+        f"  alpha^(1/3)     = {d.c:.6g} rad/s   (Eq. 28)",
+        f"  (3 alpha)^(1/3) = {d.c3:.6g} rad/s   (Eq. 29)",
+        f"  omega_f         = {d.omega_f:.6g} rad/s   (Eq. 31)",
         "  h = [h2, h1, h0]         = [" + ", ".join(f"{v:.6g}" for v in d.h) + "]",
         "  g = [g4, g3, g2, g1, g0] = [" + ", ".join(f"{v:.6g}" for v in d.g) + "]",
         "",
@@ -1176,11 +1177,11 @@ def describe_design(rig: Rig, name: str = "proposed") -> str:
         ("C2", d.C2, "27"),
     ):
         for k in range(2):
-            lines.append(f"  {label}_{ch[k]:<13s} = {pair[k]}   (Eq. {eq})")
-    lines.append(f"  C_f             = {d.C_f}   (Eq. 31)")
+            lines.append(f"  {label + '_' + ch[k]:<19s} = {pair[k]}   (Eq. {eq})")
+    lines.append(f"  {'C_f':<19s} = {d.C_f}   (Eq. 31)")
     for i in range(2):
         for j in range(2):
-            lines.append(f"  Cn{i + 1}{j + 1}            = {d.Cn[i][j]}   (Eq. 18)")
+            lines.append(f"  {f'Cn{i + 1}{j + 1}':<19s} = {d.Cn[i][j]}   (Eq. 18)")
     lines += [
         "",
         f"Realization: order {rep['order']} ({'minimal' if rep['minimal'] else 'NOT minimal'}, "

@@ -252,6 +252,11 @@ class StateSpaceController:
         self._xc = self._mem[3 : 3 + n]
         self._scratch = self._mem[3 + n :]
 
+    def __setattr__(self, name: str, value: object) -> None:
+        super().__setattr__(name, value)
+        if name == "u_max" and "_mem" in self.__dict__:
+            self._mem[0] = float(value)  # type: ignore[arg-type]  # packed copy in sync
+
     @property
     def order(self) -> int:
         """Number of controller states."""
