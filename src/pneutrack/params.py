@@ -322,11 +322,12 @@ class TimingParams(_Table):
     INTEGER_FIELDS = ("substeps", "delay_samples")
     Ts: float = field(default=1e-3, metadata=_doc("s", "control sampling period (1 kHz)"))
     substeps: int = field(
-        default=4,
+        default=2,
         metadata=_doc(
             "-",
-            "RK4 steps of the plant per control sample; 4 (0.25 ms) keeps the closed-loop "
-            "response within 0.1 % of a ten times finer step (benchmarks/bench_sim.py)",
+            "RK4 steps of the plant per control sample; 2 (0.5 ms) is the largest step that "
+            "keeps the rig's closed-loop response within 0.1 % of a ten times finer step "
+            "(benchmarks/bench_sim.py, tests/test_sim.py)",
         ),
     )
     delay_samples: int = field(

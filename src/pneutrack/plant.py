@@ -643,8 +643,14 @@ def _equilibrium_rig(rig: Rig, pp: Array) -> tuple[Array, Array]:
                 [g1 / (p.k_p0 * 1e5), g2 / (p.k_p0 * 1e5), (p.A1 * p1 - p.A2 * p2 - 0.5 * p.F0) / 100.0]
             )
 
-        z0 = np.array([p.P10, p.P20, 0.0]) / scale
-        sol, info, ier, msg = fsolve(eqs, z0, full_output=True, xtol=1e-13)
+        # Start at centre, then just outside the dead band on either side (inside it the
+        # command has no effect and the Jacobian is singular).
+        edge = rig.valve.dead_band + 0.01
+        for u_start in (0.0, -edge, edge):
+            z0 = np.array([p.P10, p.P20, u_start]) / scale
+            sol, info, ier, msg = fsolve(eqs, z0, full_output=True, xtol=1e-13)
+            if ier == 1 and np.max(np.abs(eqs(sol))) <= 1e-9:
+                break
         if ier != 1 or np.max(np.abs(eqs(sol))) > 1e-9:
             raise ParameterError(
                 f"virtual rig: no equilibrium holds x0 = {p.x0} m, F0 = {p.F0} N ({msg.strip()}); "

@@ -1,0 +1,1 @@
+"""Subcommands of the ``pneutrack`` CLI, one module each (see :mod:`pneutrack.cli`)."""

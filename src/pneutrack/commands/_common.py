@@ -1,0 +1,75 @@
+"""Arguments and conversions shared by several subcommands."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number > 0")
+    return v
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 0")
+    return v
+
+
+def add_rig(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rig", metavar="FILE", default=None, help="TOML rig file (default: Table 1)")
+
+
+def add_plant(p: argparse.ArgumentParser, default: str = "rig") -> None:
+    p.add_argument(
+        "--plant",
+        choices=("paper", "rig"),
+        default=default,
+        help=f"'paper': Eqs. (1)-(10); 'rig': the virtual rig (default {default})",
+    )
+
+
+def add_controller(p: argparse.ArgumentParser, default: str | None = "p") -> None:
+    p.add_argument(
+        "--controller",
+        choices=("p", "noninteracting", "proposed"),
+        default=default,
+        help=f"controller (default {default})",
+    )
+    p.add_argument(
+        "--anti-windup",
+        action="store_true",
+        help="observer-form anti-windup (off in the faithful reproduction)",
+    )
+    p.add_argument(
+        "--method", choices=("tustin", "zoh"), default="tustin", help="discretization (default tustin)"
+    )
+
+
+def add_design_overrides(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--K-PF", dest="K_PF", type=positive_float, metavar="V/N", help="override [design] K_PF")
+    p.add_argument("--K-PX", dest="K_PX", type=positive_float, metavar="V/m", help="override [design] K_PX")
+    p.add_argument(
+        "--omega-f", dest="omega_f", type=positive_float, metavar="RAD/S", help="override [design] omega_f"
+    )
+
+
+def load_rig_args(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    """The rig of ``--rig`` with any ``--K-PF/--K-PX/--omega-f`` overrides applied."""
+    from pneutrack.params import load_rig
+
+    rig = load_rig(args.rig)
+    over = {k: getattr(args, k) for k in ("K_PF", "K_PX", "omega_f") if getattr(args, k, None) is not None}
+    return rig.with_overrides(design=over) if over else rig

@@ -1,0 +1,70 @@
+"""``pneutrack simulate``: one closed-loop run written as a run directory."""
+
+from __future__ import annotations
+
+import argparse
+
+from pneutrack.commands._common import (
+    add_controller,
+    add_design_overrides,
+    add_plant,
+    add_rig,
+    load_rig_args,
+    non_negative_int,
+    positive_float,
+)
+
+NAME = "simulate"
+HELP = "simulate one scenario with one controller; writes DIR/log.csv and DIR/manifest.json"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", required=True, metavar="NAME|FILE", help="fig7a ... fig10b or a TOML file")
+    add_controller(p)
+    add_plant(p)
+    add_rig(p)
+    add_design_overrides(p)
+    p.add_argument("--seed", type=non_negative_int, default=0, help="sensor-noise seed (default 0)")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="override the scenario's duration [s]")
+    p.add_argument("--out", required=True, metavar="DIR", help="run directory to write")
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from pneutrack.design import build_controller
+    from pneutrack.errors import SimulationDiverged
+    from pneutrack.plant import make_plant
+    from pneutrack.results import save_run
+    from pneutrack.scenarios import load_scenario
+    from pneutrack.sim import simulate
+
+    rig = load_rig_args(args)
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None:
+        scenario = scenario.with_duration(args.duration)
+    scenario.check(rig)
+    plant = make_plant(rig, args.plant)
+    ctrl = build_controller(rig, args.controller, method=args.method, anti_windup=args.anti_windup)
+    extra = {"scenario": scenario.name, "duration": scenario.duration, "ended": "completed"}
+    try:
+        result = simulate(plant, ctrl, scenario.references(rig), seed=args.seed)
+    except SimulationDiverged as exc:
+        if exc.partial is not None:
+            save_run(
+                args.out, exc.partial, rig=rig, seed=args.seed, command=args.argv,
+                controller=ctrl.to_dict(), scenario_toml=scenario.to_toml(),
+                extra={**extra, "ended": f"diverged: {exc}"},
+            )  # fmt: skip
+        raise
+    save_run(
+        args.out, result, rig=rig, seed=args.seed, command=args.argv,
+        controller=ctrl.to_dict(), scenario_toml=scenario.to_toml(), extra=extra,
+    )  # fmt: skip
+    e_f, e_x = result.errors()
+    print(
+        f"{scenario.name} / {args.controller} / {args.plant}: {len(result)} samples, "
+        f"final e_f = {e_f[-1]:+.2f} N, e_x = {e_x[-1] * 1e3:+.3f} mm -> {args.out}",
+        file=sys.stderr,
+    )
+    return 0

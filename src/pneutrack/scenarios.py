@@ -1,0 +1,302 @@
+"""Reference scenarios as data: the paper's Figs. 7-10 shipped as TOML, user files by path.
+
+A scenario file::
+
+    name = "fig8a"
+    description = "Steps of +500 N and +0.05 m"
+    duration = 5.0                                   # s
+    paper_figure = "Fig. 8(a)"                       # optional
+    paper_controllers = ["proposed"]                 # optional: what the paper ran
+    [F_ref]                                          # N, deviation from F0
+    steps = [{ t = 0.5, height = 500.0 }]
+    sines = [{ t = 0.5, amplitude = 300.0, frequency = 0.5, phase = 0.0 }]   # Hz, rad
+    [x_ref]                                          # m, deviation from x0
+    steps = [{ t = 0.5, height = 0.05 }]
+    [metrics]
+    steady = [[3.5, 5.0]]                            # steady-state windows [t0, t1], s
+
+Each reference is the sum of its steps ``height * 1(t >= t)`` and its sines
+``amplitude * sin(2 pi frequency (t - t0) + phase) * 1(t >= t0)``. A scenario whose
+references leave the rig's soft position limits or force limit ([safety] table) is refused.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pneutrack.errors import ScenarioError
+from pneutrack.params import Rig
+
+__all__ = ["SCENARIOS", "Scenario", "Step", "Sine", "load_scenario", "parse_scenario"]
+
+Array = NDArray[np.float64]
+
+SCENARIOS = ("fig7a", "fig7b", "fig8a", "fig8b", "fig9a", "fig9b", "fig10a", "fig10b")
+_UNITS = {"F": "N", "x": "m"}
+
+
+@dataclass(frozen=True)
+class Step:
+    """A reference step of ``height`` [N or m] on ``channel`` ('F' or 'x') at ``t`` [s]."""
+
+    t: float
+    channel: str
+    height: float
+
+
+@dataclass(frozen=True)
+class Sine:
+    """``amplitude sin(2 pi frequency (t - t0) + phase)`` from ``t`` on, on ``channel``."""
+
+    t: float
+    channel: str
+    amplitude: float
+    frequency: float
+    phase: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; see the module docstring for the file format."""
+
+    name: str
+    description: str
+    duration: float
+    steps: tuple[Step, ...]
+    sines: tuple[Sine, ...]
+    steady: tuple[tuple[float, float], ...]
+    paper_figure: str = ""
+    paper_controllers: tuple[str, ...] = ()
+    source: str = ""
+
+    def n_samples(self, rig: Rig) -> int:
+        """Number of control samples: round(duration / Ts)."""
+        return max(1, int(round(self.duration / rig.timing.Ts)))
+
+    def deviations(self, t: Array) -> Array:
+        """Reference deviations (F_ref - F0, x_ref - x0) at times ``t`` (n,), shape (n, 2)."""
+        out = np.zeros((len(t), 2))
+        col = {"F": 0, "x": 1}
+        for s in self.steps:
+            out[:, col[s.channel]] += np.where(t >= s.t - 1e-12, s.height, 0.0)
+        for w in self.sines:
+            arg = 2.0 * math.pi * w.frequency * (t - w.t) + w.phase
+            out[:, col[w.channel]] += np.where(t >= w.t - 1e-12, w.amplitude * np.sin(arg), 0.0)
+        return out
+
+    def references(self, rig: Rig) -> Array:
+        """Absolute references (F_ref [N], x_ref [m]) at t_k = k Ts, shape (n, 2)."""
+        t = np.arange(self.n_samples(rig)) * rig.timing.Ts
+        r = self.deviations(t)
+        r[:, 0] += rig.paper.F0
+        r[:, 1] += rig.paper.x0
+        return r
+
+    def check(self, rig: Rig) -> None:
+        """Refuse references outside the soft position limits or the force limit.
+
+        Raises
+        ------
+        ScenarioError
+        """
+        r = self.references(rig)
+        s = rig.safety
+        lo, hi = float(r[:, 1].min()), float(r[:, 1].max())
+        if lo < s.x_soft_min or hi > s.x_soft_max:
+            raise ScenarioError(
+                f"scenario {self.name!r}: x_ref spans [{lo:.4g}, {hi:.4g}] m, outside the "
+                f"soft limits [{s.x_soft_min:.4g}, {s.x_soft_max:.4g}] m ([safety] x_soft_min/max)"
+            )
+        fmax = float(np.abs(r[:, 0]).max())
+        if fmax > s.F_limit:
+            raise ScenarioError(
+                f"scenario {self.name!r}: |F_ref| reaches {fmax:.4g} N, above [safety] F_limit = {s.F_limit:.4g} N"
+            )
+        for t0, t1 in self.steady:
+            if t1 > self.duration + 1e-9:
+                raise ScenarioError(
+                    f"scenario {self.name!r}: steady window [{t0}, {t1}] s ends after duration {self.duration} s"
+                )
+
+    def with_duration(self, duration: float) -> Scenario:
+        """Copy with another duration (steady windows clipped to it, empty ones dropped)."""
+        if not (math.isfinite(duration) and duration > 0):
+            raise ScenarioError(f"duration = {duration!r}: must be > 0 s")
+        windows = tuple((a, min(b, duration)) for a, b in self.steady if a < duration)
+        return Scenario(
+            self.name, self.description, float(duration), self.steps, self.sines, windows,
+            self.paper_figure, self.paper_controllers, self.source,
+        )  # fmt: skip
+
+    def to_toml(self) -> str:
+        """TOML text that :func:`parse_scenario` reads back to an equal scenario."""
+
+        def q(s: str) -> str:
+            return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+        lines = [
+            f"name = {q(self.name)}",
+            f"description = {q(self.description)}",
+            f"duration = {self.duration!r}",
+        ]
+        if self.paper_figure:
+            lines.append(f"paper_figure = {q(self.paper_figure)}")
+        if self.paper_controllers:
+            lines.append("paper_controllers = [" + ", ".join(q(c) for c in self.paper_controllers) + "]")
+        for ch in ("F", "x"):
+            steps = [s for s in self.steps if s.channel == ch]
+            sines = [w for w in self.sines if w.channel == ch]
+            if not (steps or sines):
+                continue
+            lines.append(f"\n[{ch}_ref]")
+            if steps:
+                items = ", ".join(f"{{ t = {s.t!r}, height = {s.height!r} }}" for s in steps)
+                lines.append(f"steps = [{items}]")
+            if sines:
+                items = ", ".join(
+                    f"{{ t = {w.t!r}, amplitude = {w.amplitude!r}, frequency = {w.frequency!r}, "
+                    f"phase = {w.phase!r} }}"
+                    for w in sines
+                )
+                lines.append(f"sines = [{items}]")
+        lines.append("\n[metrics]")
+        lines.append("steady = [" + ", ".join(f"[{a!r}, {b!r}]" for a, b in self.steady) + "]")
+        return "\n".join(lines) + "\n"
+
+
+def _num(where: str, key: str, value: Any, positive: bool = False, non_negative: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ScenarioError(f"{where}: {key} = {value!r} must be a finite number")
+    if positive and not value > 0:
+        raise ScenarioError(f"{where}: {key} = {value!r} must be > 0")
+    if non_negative and value < 0:
+        raise ScenarioError(f"{where}: {key} = {value!r} must be >= 0")
+    return float(value)
+
+
+def _keys(where: str, table: Mapping[str, Any], allowed: set[str], required: set[str]) -> None:
+    for k in table:
+        if k not in allowed:
+            raise ScenarioError(f"{where}: unknown key {k!r}, allowed {', '.join(sorted(allowed))}")
+    for k in required:
+        if k not in table:
+            raise ScenarioError(f"{where}: missing key {k!r}")
+
+
+def parse_scenario(data: Mapping[str, Any], source: str = "<data>") -> Scenario:
+    """Build a scenario from parsed TOML; every key is checked.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown or missing keys, wrong types, non-positive duration or frequency, windows
+        outside the run.
+    """
+    top = {"name", "description", "duration", "paper_figure", "paper_controllers", "F_ref", "x_ref", "metrics"}
+    _keys(f"scenario {source}", data, top, {"name", "duration"})
+    name = data["name"]
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f"scenario {source}: name must be a non-empty string")
+    where = f"scenario {name!r}"
+    duration = _num(where, "duration", data["duration"], positive=True)
+    desc = data.get("description", "")
+    if not isinstance(desc, str):
+        raise ScenarioError(f"{where}: description must be a string")
+    steps: list[Step] = []
+    sines: list[Sine] = []
+    for ch in ("F", "x"):
+        tab = data.get(f"{ch}_ref", {})
+        tw = f"{where} [{ch}_ref]"
+        if not isinstance(tab, Mapping):
+            raise ScenarioError(f"{tw} must be a table")
+        _keys(tw, tab, {"steps", "sines"}, set())
+        for i, st in enumerate(tab.get("steps", [])):
+            w = f"{tw} steps[{i}]"
+            if not isinstance(st, Mapping):
+                raise ScenarioError(f"{w} must be a table {{ t = ..., height = ... }}")
+            _keys(w, st, {"t", "height"}, {"t", "height"})
+            t = _num(w, "t", st["t"], non_negative=True)
+            if t > duration:
+                raise ScenarioError(f"{w}: t = {t} s is after the end of the run ({duration} s)")
+            steps.append(Step(t, ch, _num(w, "height", st["height"])))
+        for i, sn in enumerate(tab.get("sines", [])):
+            w = f"{tw} sines[{i}]"
+            if not isinstance(sn, Mapping):
+                raise ScenarioError(f"{w} must be a table {{ t, amplitude, frequency, phase }}")
+            _keys(w, sn, {"t", "amplitude", "frequency", "phase"}, {"amplitude", "frequency"})
+            sines.append(
+                Sine(
+                    _num(w, "t", sn.get("t", 0.0), non_negative=True),
+                    ch,
+                    _num(w, "amplitude", sn["amplitude"]),
+                    _num(w, "frequency", sn["frequency"], positive=True),
+                    _num(w, "phase", sn.get("phase", 0.0)),
+                )
+            )
+    met = data.get("metrics", {})
+    if not isinstance(met, Mapping):
+        raise ScenarioError(f"{where} [metrics] must be a table")
+    _keys(f"{where} [metrics]", met, {"steady"}, set())
+    windows: list[tuple[float, float]] = []
+    for i, win in enumerate(met.get("steady", [])):
+        w = f"{where} [metrics] steady[{i}]"
+        if not (isinstance(win, list) and len(win) == 2):
+            raise ScenarioError(f"{w} must be [t0, t1]")
+        a = _num(w, "t0", win[0], non_negative=True)
+        b = _num(w, "t1", win[1])
+        if not a < b <= duration + 1e-9:
+            raise ScenarioError(f"{w} = [{a}, {b}]: need t0 < t1 <= duration = {duration} s")
+        windows.append((a, b))
+    pc = data.get("paper_controllers", [])
+    if not (isinstance(pc, list) and all(isinstance(c, str) for c in pc)):
+        raise ScenarioError(f"{where}: paper_controllers must be a list of strings")
+    fig = data.get("paper_figure", "")
+    if not isinstance(fig, str):
+        raise ScenarioError(f"{where}: paper_figure must be a string")
+    return Scenario(
+        name, desc, duration, tuple(steps), tuple(sines), tuple(windows), fig, tuple(pc), source
+    )
+
+
+def load_scenario(name_or_path: str | Path, rig: Rig | None = None) -> Scenario:
+    """A builtin scenario by name (see :data:`SCENARIOS`) or a TOML file by path.
+
+    With ``rig`` the references are checked against its [safety] limits.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name, unreadable or malformed file, or references outside the limits.
+    """
+    key = str(name_or_path)
+    if key in SCENARIOS:
+        text = resources.files("pneutrack").joinpath("data", "scenarios", f"{key}.toml").read_text("utf-8")
+        source = f"builtin:{key}"
+    else:
+        p = Path(key)
+        if not (p.suffix == ".toml" or p.exists()):
+            raise ScenarioError(f"unknown scenario {key!r}: allowed {', '.join(SCENARIOS)} or a .toml file")
+        try:
+            text = p.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ScenarioError(f"scenario file {key!r} not found") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ScenarioError(f"scenario file {key!r} cannot be read: {exc}") from None
+        source = str(p)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario file {key!r} is not valid TOML: {exc}") from None
+    sc = parse_scenario(data, source)
+    if rig is not None:
+        sc.check(rig)
+    return sc

@@ -1,0 +1,144 @@
+"""The plants: conservation laws, equilibria, calibration, bounds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pneutrack.params import Rig
+from pneutrack.plant import (
+    I_CLEAK,
+    I_KP0,
+    I_KQA,
+    I_KQB,
+    NX,
+    Plant,
+    make_plant,
+    plant_step,
+)
+
+
+def _volumes(rig: Rig, x: np.ndarray) -> np.ndarray:
+    p = rig.paper
+    d = x - p.x0
+    return np.column_stack([p.V0 - p.A1 * d, p.V0 + p.A2 * d, p.V0 + p.A1 * d, p.V0 - p.A2 * d])
+
+
+@pytest.mark.parametrize("name", ["paper", "rig"])
+def test_shut_valves_conserve_mass_and_adiabatic_invariant(rig: Rig, name: str) -> None:
+    """Valves shut, no leakage: each chamber is closed, so P V^kappa and its mass are constant.
+
+    Eqs. (1)-(4) with G = 0 read dP/P = -kappa dV/V, i.e. P V^kappa = const; with the
+    adiabatic temperature T = T_atm (P / P_ref)^((kappa-1)/kappa), the mass
+    m = P V / (R T) is proportional to P^(1/kappa) V, the same invariant.
+    """
+    plant = make_plant(rig, name)
+    pp = plant.pp.copy()
+    pp[I_KP0] = pp[I_KQA] = pp[I_KQB] = 0.0  # paper plant: no flow at all
+    pp[I_CLEAK] = 0.0  # rig: no centre leakage; its valves are held at centre below
+    X = plant.equilibrium.X.copy()
+    X[1] = 1.0  # push the piston: it runs on the air springs, damped by B
+    X[2:6] *= [1.15, 0.9, 0.85, 1.1]
+    X[6:] = 0.0
+    u = np.zeros(2)
+    work = np.zeros((6, NX))
+    xs, Ps = [], []
+    mode = 0
+    for _ in range(4000):
+        mode = plant_step(plant.kind, pp, X, u, 1e-4, mode, work)
+        xs.append(X[0])
+        Ps.append(X[2:6].copy())
+    x = np.array(xs)
+    P = np.array(Ps)
+    assert np.ptp(x) > 0.01  # the piston really moved (over 10 mm)
+    V = _volumes(rig, x)
+    kappa = rig.paper.kappa
+    inv = P * V**kappa
+    # RK4 at 0.1 ms over 0.4 s: the invariant holds to the integrator's accuracy.
+    np.testing.assert_allclose(inv, np.broadcast_to(inv[0], inv.shape), rtol=1e-9, atol=0)
+    mass = P ** (1 / kappa) * V
+    np.testing.assert_allclose(mass, np.broadcast_to(mass[0], mass.shape), rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("name", ["paper", "rig"])
+def test_equilibrium_holds_x0_and_F0(rig: Rig, name: str) -> None:
+    plant = make_plant(rig, name)
+    eq = plant.equilibrium
+    assert eq.X[0] == rig.paper.x0
+    np.testing.assert_allclose(plant.force(eq.X), rig.paper.F0, rtol=0, atol=1e-9)
+    d = plant.derivative(eq.X, eq.u0)
+    # Pressure derivatives vanish to round-off of ~1e5 Pa states (Pa/s).
+    np.testing.assert_allclose(d[:6], 0.0, rtol=0, atol=1e-6)
+    # Pressures near Table 1's, with valve offsets of a few tens of mV at most.
+    for k, ref in (("P_a1", rig.paper.P10), ("P_a2", rig.paper.P20), ("P_b1", rig.paper.P10)):
+        assert abs(eq.pressures[k] - ref) / ref < 0.03
+    assert np.all(np.abs(eq.u0) < 0.05)
+
+
+def test_paper_equilibrium_closed_form(rig: Rig, paper_plant: Plant) -> None:
+    # By hand: F_a = F_b = F0/2 = 0 with P_1 = P10 + d, P_2 = P20 - d:
+    # A1 (P10 + d) = A2 (P20 - d)  ->  d = (A2 P20 - A1 P10) / (A1 + A2) = -3250 Pa.
+    p = rig.paper
+    d = (p.A2 * p.P20 - p.A1 * p.P10) / (p.A1 + p.A2)
+    np.testing.assert_allclose(d, -3250.0, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(paper_plant.equilibrium.X[2:6], [p.P10 + d, p.P20 - d] * 2, rtol=1e-14, atol=0)
+    np.testing.assert_allclose(paper_plant.equilibrium.u0, [d * p.k_p0 / p.k_qa, d * p.k_p0 / p.k_qb], rtol=1e-14, atol=0)
+
+
+def test_rig_calibration_reproduces_table_1(rig: Rig, rig_plant: Plant) -> None:
+    cal = rig_plant.calibration
+    assert cal is not None
+    p = rig.paper
+    for ch, ref in (("a1", p.k_qa), ("a2", p.k_qa), ("b1", p.k_qb), ("b2", p.k_qb)):
+        assert abs(cal.k_q[ch] / ref - 1) < 0.10, ch
+        assert abs(cal.k_p[ch] / p.k_p0 - 1) < 0.10, ch
+    np.testing.assert_allclose(np.mean([cal.k_q["a1"], cal.k_q["a2"]]), p.k_qa, rtol=1e-6, atol=0)
+    np.testing.assert_allclose(np.mean(list(cal.k_p.values())), p.k_p0, rtol=1e-6, atol=0)
+    # The four one-sided port gains of each valve differ (NOTES calibration hint), by < 15 %.
+    g = np.array(list(cal.port_gains["a"].values()))
+    assert 0.01 < np.ptp(g) / g.mean() < 0.15
+
+
+def test_rig_keeps_pressures_and_volumes_in_bounds_under_random_full_inputs(rig: Rig, rig_plant: Plant) -> None:
+    rng = np.random.default_rng(7)
+    X = rig_plant.equilibrium.X.copy()
+    work = np.zeros((6, NX))
+    p = rig.paper
+    n = 10_000  # 10 s of 1 ms samples, each a fresh +-5 V command on both valves
+    h = rig.timing.Ts / rig.timing.substeps
+    lo, hi, vmin, xs = np.inf, -np.inf, np.inf, []
+    mode = 1
+    for _ in range(n):
+        u = rng.uniform(-5.0, 5.0, size=2)
+        for _ in range(rig.timing.substeps):
+            mode = plant_step(rig_plant.kind, rig_plant.pp, X, u, h, mode, work)
+        lo = min(lo, X[2:6].min())
+        hi = max(hi, X[2:6].max())
+        vmin = min(vmin, _volumes(rig, np.array([X[0]])).min())
+        xs.append(X[0])
+    assert np.all(np.isfinite(X))
+    # Strictly inside: the flows themselves, not the final clamp, keep the pressures there.
+    assert 0.05 * rig.supply.P_atm < lo and hi < rig.supply.P_s
+    assert vmin > 0.0
+    assert 0.0 <= min(xs) and max(xs) <= p.L
+
+
+def test_dead_band_shuts_the_valve_near_centre(rig: Rig) -> None:
+    r = rig.with_overrides(valve={"dead_band": 0.2})
+    plant = make_plant(r, "rig")
+    X = plant.equilibrium.X.copy()
+    X[6], X[8] = 0.1, -0.15  # spools inside the dead band: leakage only
+    d_in = plant.derivative(X, np.array([0.1, -0.15]))
+    X2 = X.copy()
+    X2[6], X2[8] = 0.0, 0.0
+    d_centre = plant.derivative(X2, np.zeros(2))
+    np.testing.assert_allclose(d_in[2:6], d_centre[2:6], rtol=1e-12, atol=1e-9)
+    X2[6] = 0.3  # beyond the dead band: valve a opens
+    assert plant.derivative(X2, np.zeros(2))[2] > d_centre[2] + 1e3
+
+
+def test_unknown_plant_is_refused(rig: Rig) -> None:
+    from pneutrack.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="unknown plant 'bench'"):
+        make_plant(rig, "bench")
