@@ -1,0 +1,102 @@
+"""Clocks for the real-time loop: a monotonic wall clock and a fake one for tests.
+
+The loop only ever asks a clock two things, in integer nanoseconds: what time it is
+(:meth:`Clock.now_ns`) and to return no earlier than an absolute deadline
+(:meth:`Clock.sleep_until_ns`). Deadlines are absolute (t_k = t_0 + k Ts), so the errors
+of one wake-up never accumulate into the next (the ros2_control loop does the same).
+
+:class:`MonotonicClock` sleeps with :func:`time.sleep` until ``spin_ns`` before the
+deadline (the kernel's timer slack and scheduling make a sleep overshoot by some tens of
+microseconds) and busy-waits on :func:`time.perf_counter_ns` for the rest.
+:class:`FakeClock` never sleeps: waiting moves its time to the deadline, and tests move
+it further with :meth:`FakeClock.advance` to emulate slow computation (simple-pid's
+injectable clock, without sleeping on the real clock in tests).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Protocol, runtime_checkable
+
+__all__ = ["Clock", "MonotonicClock", "FakeClock"]
+
+
+@runtime_checkable
+class Clock(Protocol):
+    """What the loop needs from a clock (integer nanoseconds, monotonic)."""
+
+    #: True when the clock is the wall clock (timing statistics are meaningful).
+    realtime: bool
+
+    def now_ns(self) -> int:
+        """Current time [ns], monotonic, arbitrary origin."""
+        ...
+
+    def sleep_until_ns(self, deadline_ns: int) -> None:
+        """Return at or after ``deadline_ns`` (immediately if it has passed)."""
+        ...
+
+
+class MonotonicClock:
+    """The wall clock: :func:`time.perf_counter_ns`, sleep then spin up to each deadline.
+
+    Parameters
+    ----------
+    spin_ns : int
+        Busy-wait this long before each deadline instead of sleeping [ns]
+        (default 200 us: longer than the sleep overshoot seen on Linux with the
+        default 50 us timer slack, short enough to leave the CPU idle ~80 % at 1 kHz).
+    """
+
+    realtime = True
+
+    def __init__(self, spin_ns: int = 200_000) -> None:
+        if spin_ns < 0:
+            raise ValueError(f"spin_ns = {spin_ns}: must be >= 0")
+        self.spin_ns = int(spin_ns)
+
+    def now_ns(self) -> int:
+        """:func:`time.perf_counter_ns` (CLOCK_MONOTONIC on Linux)."""
+        return time.perf_counter_ns()
+
+    def sleep_until_ns(self, deadline_ns: int) -> None:
+        """Sleep until ``spin_ns`` before the deadline, then spin to it."""
+        now = time.perf_counter_ns
+        remaining = deadline_ns - now()
+        if remaining > self.spin_ns:
+            time.sleep((remaining - self.spin_ns) * 1e-9)
+        while now() < deadline_ns:
+            pass
+
+
+class FakeClock:
+    """A clock that only moves when told to: deterministic timing for tests.
+
+    ``sleep_until_ns`` jumps to the deadline (never backwards); ``advance`` adds time,
+    e.g. from inside a test back-end to emulate a slow read.
+
+    Parameters
+    ----------
+    start_ns : int
+        Initial time [ns].
+    """
+
+    realtime = False
+
+    def __init__(self, start_ns: int = 0) -> None:
+        self.t_ns = int(start_ns)
+
+    def now_ns(self) -> int:
+        """The fake time [ns]."""
+        return self.t_ns
+
+    def sleep_until_ns(self, deadline_ns: int) -> None:
+        """Jump to the deadline if it is in the future."""
+        if deadline_ns > self.t_ns:
+            self.t_ns = int(deadline_ns)
+
+    def advance(self, dt_ns: int) -> None:
+        """Move time forward by ``dt_ns`` >= 0 [ns]."""
+        if dt_ns < 0:
+            raise ValueError(f"dt_ns = {dt_ns}: a monotonic clock cannot go back")
+        self.t_ns += int(dt_ns)
