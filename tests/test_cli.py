@@ -1,0 +1,108 @@
+"""The command line: contracts, outputs, and one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pneutrack.cli import main
+from pneutrack.sim import CHANNELS
+
+
+def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "pneutrack", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
+
+
+def test_python_m_help_exits_0() -> None:
+    r = _run("--help")
+    assert r.returncode == 0 and "simulate" in r.stdout
+
+
+def test_console_script_resolves() -> None:
+    from importlib.metadata import entry_points
+
+    (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "pneutrack"]
+    assert ep.load() is main
+    assert shutil.which("pneutrack") is not None
+
+
+def test_import_does_not_load_matplotlib_or_control() -> None:
+    code = "import sys, pneutrack; print('matplotlib' in sys.modules, 'control' in sys.modules)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.stdout.split() == ["False", "False"]
+
+
+def test_simulate_writes_log_and_manifest(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    rc = main(["simulate", "--scenario", "fig7a", "--controller", "p", "--plant", "rig", "--seed", "5",
+               "--duration", "0.5", "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    with open(out / "log.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == CHANNELS
+    assert len(rows) == 1 + 500  # one row per control sample
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["seed"] == 5 and man["plant"] == "rig" and man["controller"] == "p"
+    assert man["command"][:2] == ["pneutrack", "simulate"]
+    assert man["rig"]["paper"]["A1"] == 1.26e-3 and man["pneutrack_version"]
+    assert {p.name for p in out.iterdir()} == {"log.csv", "manifest.json", "rig.toml", "scenario.toml", "controller.json"}
+
+
+def test_linearize_json(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["linearize", "--plant", "rig", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["plant"] == "rig" and set(d["k_q"]) == {"a1", "a2", "b1", "b2"}
+    assert d["max_rel_diff"] > 0
+
+
+def test_design_export_shape(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "d.json"
+    assert main(["design", "--controller", "proposed", "--export", str(f)]) == 0
+    assert "beta" in capsys.readouterr().out
+    d = json.loads(f.read_text())
+    assert d["inputs"] == ["F_ref", "x_ref", "F", "x"] and d["outputs"] == ["u_a", "u_b"]
+    assert set(d["continuous"]) == {"A", "B", "C", "D"}
+    assert set(d["discrete"]) >= {"Ts", "method", "A", "B", "C", "D"}
+    assert set(d["derived"]) == {"eta", "K_E", "beta", "alpha", "h", "g"}
+
+
+@pytest.mark.parametrize(
+    ("rig_text", "args", "needle"),
+    [
+        (None, ["--rig", "missing.toml"], "not found"),
+        ("[paper\n", [], "not valid TOML"),
+        ("[paper]\nbogus = 1\n", [], "unknown key [paper] bogus"),
+        ("[paper]\nM = -1\n", [], "[paper] M = -1.0"),
+        ("", ["--scenario", "fig99"], "unknown scenario 'fig99'"),
+        ("", ["--duration", "0"], "--duration"),
+        ("", ["--duration", "-3"], "--duration"),
+        ("", ["--controller", "pid"], "--controller"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, rig_text: str | None, args: list[str], needle: str) -> None:
+    base = ["simulate", "--scenario", "fig7a", "--out", str(tmp_path / "o")]
+    if rig_text is not None:
+        (tmp_path / "r.toml").write_text(rig_text)
+        base += ["--rig", "r.toml"]
+    # later options win in argparse, so the case's own --scenario/--rig override the base
+    r = _run(*base, *args, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert not (tmp_path / "o" / "log.csv").exists()
+
+
+def test_scenario_outside_the_stroke_is_refused(tmp_path: Path) -> None:
+    f = tmp_path / "far.toml"
+    f.write_text('name = "far"\nduration = 1.0\n[x_ref]\nsteps = [{ t = 0.1, height = 0.2 }]\n')
+    r = _run("simulate", "--scenario", str(f), "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "x_soft_min/max" in r.stderr and len(r.stderr.strip().splitlines()) == 1
