@@ -88,16 +88,16 @@ class RigBackend(ABC):
         self.fault_reason: str | None = None
 
     # --- hooks a back-end implements -----------------------------------------------------
-    def _on_configure(self) -> None:
+    def _on_configure(self) -> None:  # noqa: B027 - optional hook
         """Open the device (sockets, tasks); no output may move yet."""
 
-    def _on_activate(self) -> None:
+    def _on_activate(self) -> None:  # noqa: B027 - optional hook
         """Prepare to run (after the safe state has been commanded)."""
 
-    def _on_deactivate(self) -> None:
+    def _on_deactivate(self) -> None:  # noqa: B027 - optional hook
         """Stop running (after the safe state has been commanded)."""
 
-    def _on_close(self) -> None:
+    def _on_close(self) -> None:  # noqa: B027 - optional hook
         """Release the device."""
 
     @abstractmethod
@@ -213,7 +213,9 @@ class RigBackend(ABC):
         try:
             self._write_counts(ca, cb)
         except Exception as exc:
-            msg = exc.args[0] if isinstance(exc, RigFault) and exc.args else f"write failed: {exc!r}"
+            msg = (
+                exc.args[0] if isinstance(exc, RigFault) and exc.args else f"write failed: {exc!r}"
+            )
             self.fault(str(msg))
             raise RigFault(f"{self.name}: {msg}") from exc
         self.command_counts = (ca, cb)

@@ -218,10 +218,16 @@ def run_loop(
         raise ParameterError(f"controller Ts = {controller.Ts} s differs from [timing] Ts = {Ts} s")
     clk: Clock = clock if clock is not None else MonotonicClock()
     perf = perf_ns if perf_ns is not None else clk.now_ns
-    ilk = interlocks if interlocks is not None else Interlocks(rig.safety, backend.calibration, rig.valve.u_max)
+    ilk = (
+        interlocks
+        if interlocks is not None
+        else Interlocks(rig.safety, backend.calibration, rig.valve.u_max)
+    )
     ilk.reset()
     limiter = RefRateLimiter(rig.safety.ref_rate_F, rig.safety.ref_rate_x, Ts)
     if reset_controller:
+        # Warm up the compiled step (the first call loads numba code), then start at zero.
+        controller.step(np.zeros(4))
         controller.reset()
     n = refs.shape[0]
     data = np.empty((n, _N))
@@ -273,7 +279,9 @@ def run_loop(
         },
         backend={
             "name": backend.name,
-            "true_outputs": "plant" if backend.has_truth else "measured (F, x = F_meas, x_meas; pressures NaN)",
+            "true_outputs": "plant"
+            if backend.has_truth
+            else "measured (F, x = F_meas, x_meas; pressures NaN)",
             "counters": backend.counters(),
             "events": list(backend.events),
             "final_command_counts": list(backend.command_counts),

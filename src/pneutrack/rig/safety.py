@@ -75,7 +75,8 @@ class Trip:
     def describe(self) -> str:
         """One line: interlock, time and values."""
         vals = ", ".join(f"{k} = {_fmt(v)}" for k, v in self.values.items())
-        return f"interlock {self.interlock} tripped at t = {self.t:.4f} s (sample {self.sample}): {vals}"
+        when = f"t = {self.t:.4f} s (sample {self.sample})"
+        return f"interlock {self.interlock} tripped at {when}: {vals}"
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form for the manifest."""
@@ -158,7 +159,12 @@ class Interlocks:
             )
         s = self.safety
         if x < s.x_soft_min or x > s.x_soft_max:
-            return Trip("x_soft_limit", k, t, {"x_meas": x, "x_soft_min": s.x_soft_min, "x_soft_max": s.x_soft_max})
+            return Trip(
+                "x_soft_limit",
+                k,
+                t,
+                {"x_meas": x, "x_soft_min": s.x_soft_min, "x_soft_max": s.x_soft_max},
+            )
         if abs(F) > s.F_limit:
             return Trip("force_limit", k, t, {"F_meas": F, "F_limit": s.F_limit})
         thr = self.stuck_u

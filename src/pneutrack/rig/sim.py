@@ -50,6 +50,9 @@ class SimBackend(RigBackend):
         self.catch_up_samples = 0
 
     def _on_configure(self) -> None:
+        # Warm up (the first plant step loads or compiles numba code), then start at rest.
+        c = self.calibration.centre_counts
+        self.vrig.write((c, c))
         self.vrig.reset()
 
     def _read_counts(self, k: int) -> tuple[float, float]:

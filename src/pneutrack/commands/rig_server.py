@@ -1,0 +1,104 @@
+"""``pneutrack rig-server``: the virtual rig as a separate process behind UDP.
+
+Prints one line ``pneutrack rig-server: listening on udp://HOST:PORT`` (flushed) when
+ready, then serves until SIGINT or SIGTERM; on exit it prints its frame counters.
+Protocol: docs/udp-protocol.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from pneutrack.commands._common import add_rig, non_negative_int, positive_float
+
+NAME = "rig-server"
+HELP = "serve the virtual rig over UDP (lockstep, with a 20 ms command watchdog)"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``rig-server``."""
+    add_rig(p)
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument(
+        "--port", type=non_negative_int, default=0, help="UDP port (default 0: pick a free one)"
+    )
+    p.add_argument("--seed", type=non_negative_int, default=0, help="sensor-noise seed (default 0)")
+    p.add_argument(
+        "--watchdog-ms",
+        type=positive_float,
+        default=20.0,
+        metavar="MS",
+        help="centre the valves after this long without a valid command (default 20)",
+    )
+    p.add_argument(
+        "--n-samples",
+        type=non_negative_int,
+        default=600_000,
+        help="samples per session (noise record length, default 600000 = 10 min at 1 kHz)",
+    )
+    p.add_argument(
+        "--no-truth", action="store_true", help="do not send the true outputs (as real hardware)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve until interrupted; returns 0."""
+    import signal
+    import sys
+
+    from pneutrack.params import load_rig
+    from pneutrack.plant import make_plant
+    from pneutrack.rig.udp import RigServer
+
+    rig = load_rig(args.rig)
+    plant = make_plant(rig, "rig")
+    server = RigServer(
+        plant,
+        args.host,
+        args.port,
+        seed=args.seed,
+        watchdog=args.watchdog_ms * 1e-3,
+        n_samples=max(args.n_samples, 2),
+        send_truth=not args.no_truth,
+    )
+
+    def _term(signum: int, frame: object) -> None:
+        server.stop()
+
+    signal.signal(signal.SIGTERM, _term)
+
+    def _ready(addr: tuple[str, int]) -> None:
+        print(f"pneutrack rig-server: listening on udp://{addr[0]}:{addr[1]}", flush=True)
+
+    try:
+        server.serve_forever(on_ready=_ready)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+        counts = ", ".join(f"{k} {v}" for k, v in server.counters.items())
+        print(f"pneutrack rig-server: stopped ({counts})", file=sys.stderr, flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pneutrack.commands.rig_server ARGS``: the command without the dispatcher."""
+    import sys
+
+    from pneutrack.errors import PneutrackError
+
+    parser = argparse.ArgumentParser(prog="pneutrack rig-server", description=HELP)
+    add_arguments(parser)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(argv)
+    args.argv = ["pneutrack", NAME, *argv]
+    args.command = NAME
+    try:
+        return run(args)
+    except PneutrackError as exc:
+        print(f"pneutrack {NAME}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

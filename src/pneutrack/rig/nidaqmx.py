@@ -1,0 +1,239 @@
+"""The ``nidaqmx`` back-end: NI DAQ analog inputs for the sensors, analog outputs for the valves.
+
+.. warning::
+   This driver has **not been run on hardware**. It is written against the documented
+   nidaqmx-python task API (``nidaqmx.Task()``, ``task.ai_channels.add_ai_voltage_chan``,
+   ``task.ao_channels.add_ao_voltage_chan``, ``task.start``, ``task.read``,
+   ``task.write``, ``task.stop``, ``task.close``) and tested only against a stand-in
+   module (tests/test_rig_nidaqmx.py). Check wiring, ranges and the safe state with the
+   air supply off before the first real run.
+
+Software-timed, on-demand I/O: one ``read()`` of both input channels and one ``write()``
+of both outputs per sample, paced by the loop's clock (no hardware sample clock). The
+voltages are turned into the rig file's converter counts and back, so the loop and its
+interlocks see exactly what they see on the virtual rig::
+
+    c_F = round((v_F - force_v_min) / (force_v_max - force_v_min) * (2^F_bits - 1))
+    c_x = round((v_x - position_v_min) / (position_v_max - position_v_min) * (2^x_bits - 1))
+    v_valve = da_min + c_u (da_max - da_min) / (2^da_bits - 1)
+
+Inputs beyond the configured voltage range clip to count 0 or full scale (the
+``sensor_range`` interlock then trips); a NaN from the driver stays NaN (``sensor_nan``).
+Set ``[sensors] F_bits``/``x_bits`` to the device's A/D resolution to keep all of it.
+
+The channel mapping lives in its own small TOML file (``pneutrack run --backend nidaqmx
+--nidaqmx-config FILE``), table ``[nidaqmx]``, keys and defaults in :class:`NidaqmxConfig`.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+from pneutrack.errors import ParameterError, RigFault
+from pneutrack.params import Rig
+from pneutrack.rig.calibration import Calibration
+from pneutrack.rig.interface import RigBackend
+
+__all__ = ["NidaqmxConfig", "NidaqmxBackend", "load_nidaqmx_config"]
+
+_TERMINALS = ("DEFAULT", "RSE", "NRSE", "DIFF", "PSEUDO_DIFF")
+
+
+@dataclass(frozen=True)
+class NidaqmxConfig:
+    """Channel mapping and input voltage ranges (table ``[nidaqmx]`` of its own file).
+
+    Attributes
+    ----------
+    ai_force, ai_position : str
+        Physical input channels of the load-cell amplifier and the potentiometer.
+    ao_valve_a, ao_valve_b : str
+        Physical output channels of valve a (force) and valve b (position).
+    force_v_min, force_v_max : float
+        Input voltages [V] at load-cell count 0 (``[sensors] F_min``) and full scale.
+    position_v_min, position_v_max : float
+        Input voltages [V] at potentiometer count 0 (``x_min``) and full scale.
+    ai_terminal : str
+        Input terminal configuration: DEFAULT (the device's), RSE, NRSE, DIFF, PSEUDO_DIFF.
+    read_timeout : float
+        Timeout of one on-demand read [s].
+    """
+
+    ai_force: str = "Dev1/ai0"
+    ai_position: str = "Dev1/ai1"
+    ao_valve_a: str = "Dev1/ao0"
+    ao_valve_b: str = "Dev1/ao1"
+    force_v_min: float = -10.0
+    force_v_max: float = 10.0
+    position_v_min: float = 0.0
+    position_v_max: float = 10.0
+    ai_terminal: str = "DEFAULT"
+    read_timeout: float = 0.01
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.type == "str":
+                if not isinstance(v, str) or not v:
+                    raise ParameterError(f"[nidaqmx] {f.name} = {v!r}: must be a non-empty string")
+            else:
+                if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                    raise ParameterError(f"[nidaqmx] {f.name} = {v!r}: must be a finite number")
+                object.__setattr__(self, f.name, float(v))
+        for lo, hi in (("force_v_min", "force_v_max"), ("position_v_min", "position_v_max")):
+            if not getattr(self, hi) != getattr(self, lo):
+                raise ParameterError(
+                    f"[nidaqmx] {hi} = {getattr(self, hi)!r}: must differ from {lo}"
+                )
+        if self.ai_terminal not in _TERMINALS:
+            raise ParameterError(
+                f"[nidaqmx] ai_terminal = {self.ai_terminal!r}: allowed {', '.join(_TERMINALS)}"
+            )
+        if not self.read_timeout > 0:
+            raise ParameterError(f"[nidaqmx] read_timeout = {self.read_timeout!r}: must be > 0 s")
+
+
+def load_nidaqmx_config(path: str | Path | None) -> NidaqmxConfig:
+    """Read ``[nidaqmx]`` from a TOML file (``None``: the defaults).
+
+    Raises
+    ------
+    ParameterError
+        Missing or invalid file, other tables, unknown keys, bad values.
+    """
+    if path is None:
+        return NidaqmxConfig()
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ParameterError(f"nidaqmx config {str(p)!r} not found") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ParameterError(f"nidaqmx config {str(p)!r}: {exc}") from None
+    extra = set(data) - {"nidaqmx"}
+    if extra:
+        raise ParameterError(
+            f"nidaqmx config {str(p)!r}: unknown table(s) {sorted(extra)}: allowed [nidaqmx]"
+        )
+    table = data.get("nidaqmx", {})
+    known = {f.name for f in fields(NidaqmxConfig)}
+    for key in table:
+        if key not in known:
+            raise ParameterError(f"unknown key [nidaqmx] {key}: allowed {', '.join(sorted(known))}")
+    return NidaqmxConfig(**table)
+
+
+def _import_nidaqmx() -> ModuleType:
+    try:
+        import nidaqmx  # type: ignore[import-not-found]
+    except ImportError:
+        raise ParameterError(
+            "backend nidaqmx: the nidaqmx package is not installed "
+            "(pip install 'pneutrack[nidaqmx]', plus the NI-DAQmx driver from ni.com)"
+        ) from None
+    return nidaqmx  # type: ignore[no-any-return]
+
+
+class NidaqmxBackend(RigBackend):
+    """NI DAQ device as a rig back-end (module docstring; **not run on hardware**).
+
+    Parameters
+    ----------
+    rig : Rig
+        Calibration of ``[sensors]``.
+    config : NidaqmxConfig
+        Channels and input voltage ranges.
+    module : module, optional
+        The ``nidaqmx`` module or a stand-in with the same task API (tests).
+    """
+
+    name = "nidaqmx"
+
+    def __init__(self, rig: Rig, config: NidaqmxConfig | None = None, module: Any = None) -> None:
+        super().__init__(Calibration.from_rig(rig))
+        self.config = config if config is not None else NidaqmxConfig()
+        self._module = module
+        self.ai_task: Any = None
+        self.ao_task: Any = None
+        c = self.config
+        cal = self.calibration
+        self._f_scale = cal.F_top / (c.force_v_max - c.force_v_min)
+        self._x_scale = cal.x_top / (c.position_v_max - c.position_v_min)
+        self.non_finite_readings = 0
+
+    def _on_configure(self) -> None:
+        nd = self._module if self._module is not None else _import_nidaqmx()
+        self._module = nd
+        c, cal = self.config, self.calibration
+        kw: dict[str, Any] = {}
+        if c.ai_terminal != "DEFAULT":
+            kw["terminal_config"] = getattr(nd.constants.TerminalConfiguration, c.ai_terminal)
+        try:
+            self.ai_task = nd.Task()
+            for chan, lo, hi in (
+                (c.ai_force, c.force_v_min, c.force_v_max),
+                (c.ai_position, c.position_v_min, c.position_v_max),
+            ):
+                self.ai_task.ai_channels.add_ai_voltage_chan(
+                    chan, min_val=min(lo, hi), max_val=max(lo, hi), **kw
+                )
+            self.ao_task = nd.Task()
+            for chan in (c.ao_valve_a, c.ao_valve_b):
+                self.ao_task.ao_channels.add_ao_voltage_chan(
+                    chan, min_val=cal.da_min, max_val=cal.da_min + cal.da_lsb * cal.da_top
+                )
+        except Exception:
+            self._on_close()
+            raise
+
+    def _on_activate(self) -> None:
+        self.ai_task.start()
+        self.ao_task.start()
+
+    def _on_deactivate(self) -> None:
+        self.ai_task.stop()
+        self.ao_task.stop()
+
+    def _on_close(self) -> None:
+        for name in ("ao_task", "ai_task"):
+            task = getattr(self, name)
+            if task is not None:
+                try:
+                    task.close()
+                finally:
+                    setattr(self, name, None)
+
+    def _counts(self, v: float, v_min: float, scale: float, top: int) -> float:
+        if not math.isfinite(v):
+            self.non_finite_readings += 1
+            return math.nan
+        c = math.floor((v - v_min) * scale + 0.5)
+        return float(min(max(c, 0), top))
+
+    def _read_counts(self, k: int) -> tuple[float, float]:
+        data = self.ai_task.read(timeout=self.config.read_timeout)
+        if len(data) != 2:
+            raise RigFault(f"nidaqmx: read returned {len(data)} values, expected 2 (F, x)")
+        c, cal = self.config, self.calibration
+        return (
+            self._counts(float(data[0]), c.force_v_min, self._f_scale, cal.F_top),
+            self._counts(float(data[1]), c.position_v_min, self._x_scale, cal.x_top),
+        )
+
+    def _write_counts(self, ca: int, cb: int) -> None:
+        cal = self.calibration
+        self.ao_task.write([cal.da_volts(ca), cal.da_volts(cb)])
+
+    def _write_safe(self, c: int) -> None:
+        if self.ao_task is None:
+            raise RigFault("nidaqmx: no output task")
+        v = self.calibration.da_volts(c)
+        self.ao_task.write([v, v])
+
+    def counters(self) -> dict[str, int]:
+        return {"non_finite_readings": self.non_finite_readings}
