@@ -110,21 +110,11 @@ def _phi(pr: float, pp: Array) -> float:  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def _from_supply(c: float, p: float, pp: Array) -> float:  # pragma: no cover - compiled
-    """Mass flow [kg/s] from the supply into a chamber at p through conductance c."""
-    ps = pp[I_PS]
-    if ps >= p:
-        return c * pp[I_RHO] * ps * _phi(p * pp[I_INV_PS], pp)
-    return -c * pp[I_RHO] * p * _phi(ps / p, pp)
-
-
-@njit(cache=True, inline="always")
-def _to_exhaust(c: float, p: float, pp: Array) -> float:  # pragma: no cover - compiled
-    """Mass flow [kg/s] from a chamber at p to the exhaust through conductance c."""
-    pa = pp[I_PATM]
-    if p >= pa:
-        return c * pp[I_RHO] * p * _phi(pa / p, pp)
-    return -c * pp[I_RHO] * pa * _phi(p * pp[I_INV_PATM], pp)
+def _flow(c: float, p_from: float, p_to: float, pp: Array) -> float:  # pragma: no cover
+    """Mass flow [kg/s] from p_from to p_to through sonic conductance c (negative if reversed)."""
+    if p_from >= p_to:
+        return c * pp[I_RHO] * p_from * _phi(p_to / p_from, pp)
+    return -c * pp[I_RHO] * p_to * _phi(p_from / p_to, pp)
 
 
 @njit(cache=True, inline="always")
@@ -140,7 +130,7 @@ def _opening(s: float, pp: Array) -> float:  # pragma: no cover - compiled
     return o if s > 0 else -o
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _chamber_flows_rig(s: float, c_max: float, p1: float, p2: float, pp: Array) -> tuple[float, float]:  # pragma: no cover
     """Net mass flows into the cap (1) and rod (2) chambers of one cylinder [kg/s]."""
     o = _opening(s, pp)
@@ -149,8 +139,10 @@ def _chamber_flows_rig(s: float, c_max: float, p1: float, p2: float, pp: Array) 
     exh1 = cl + (-c_max * o if o < 0 else 0.0)
     sup2 = cl + (-c_max * o if o < 0 else 0.0)
     exh2 = cl + (c_max * o if o > 0 else 0.0)
-    g1 = _from_supply(sup1, p1, pp) - _to_exhaust(exh1, p1, pp)
-    g2 = _from_supply(sup2, p2, pp) - _to_exhaust(exh2, p2, pp)
+    ps = pp[I_PS]
+    pa = pp[I_PATM]
+    g1 = _flow(sup1, ps, p1, pp) - _flow(exh1, p1, pa, pp)
+    g2 = _flow(sup2, ps, p2, pp) - _flow(exh2, p2, pa, pp)
     return g1, g2
 
 
@@ -195,29 +187,43 @@ def rhs(kind: int, pp: Array, X: Array, u: Array, mode: int, dX: Array) -> None:
     if mode == 1:
         v = 0.0
     umax = pp[I_UMAX]
+    ua = min(max(u[0], -umax), umax)
+    ub = min(max(u[1], -umax), umax)
+    # Mass flows into each chamber (a1, a2, b1, b2), kept in dX[2:6] until used below.
     if kind == PAPER:
-        ua = min(max(u[0], -umax), umax)
-        ub = min(max(u[1], -umax), umax)
         kp0 = pp[I_KP0]
-        ga1 = pp[I_KQA] * ua - kp0 * (X[2] - pp[I_P10])
-        ga2 = -(pp[I_KQA] * ua + kp0 * (X[3] - pp[I_P20]))
-        gb1 = pp[I_KQB] * ub - kp0 * (X[4] - pp[I_P10])
-        gb2 = -(pp[I_KQB] * ub + kp0 * (X[5] - pp[I_P20]))
+        dX[2] = pp[I_KQA] * ua - kp0 * (X[2] - pp[I_P10])
+        dX[3] = -(pp[I_KQA] * ua + kp0 * (X[3] - pp[I_P20]))
+        dX[4] = pp[I_KQB] * ub - kp0 * (X[4] - pp[I_P10])
+        dX[5] = -(pp[I_KQB] * ub + kp0 * (X[5] - pp[I_P20]))
         dX[6] = 0.0
         dX[7] = 0.0
         dX[8] = 0.0
         dX[9] = 0.0
     else:
-        ga1, ga2 = _chamber_flows_rig(X[6], pp[I_CA], X[2], X[3], pp)
-        gb1, gb2 = _chamber_flows_rig(X[8], pp[I_CB], X[4], X[5], pp)
+        cl = pp[I_CLEAK]
+        ps = pp[I_PS]
+        pa = pp[I_PATM]
+        for j in range(4):
+            cyl = j // 2
+            o = _opening(X[6 + 2 * cyl], pp)
+            if j % 2 == 1:
+                o = -o  # the rod port opens to supply when the cap port opens to exhaust
+            c_max = pp[I_CA + cyl]
+            sup = cl + (c_max * o if o > 0.0 else 0.0)
+            exh = cl + (-c_max * o if o < 0.0 else 0.0)
+            p = X[2 + j]
+            dX[2 + j] = _flow(sup, ps, p, pp) - _flow(exh, p, pa, pp)
         wn = pp[I_WN]
         z = pp[I_ZETA]
-        ua = min(max(u[0], -umax), umax)
-        ub = min(max(u[1], -umax), umax)
         dX[6] = X[7]
         dX[7] = wn * wn * (ua - X[6]) - 2.0 * z * wn * X[7]
         dX[8] = X[9]
         dX[9] = wn * wn * (ub - X[8]) - 2.0 * z * wn * X[9]
+    ga1 = dX[2]
+    ga2 = dX[3]
+    gb1 = dX[4]
+    gb2 = dX[5]
     k = pp[I_KAPPA]
     rt = pp[I_R] * pp[I_T]
     dX[2] = k / va1 * (X[2] * A1 * v + rt * ga1)
