@@ -333,6 +333,7 @@ def _cycles(
     sleep_until, now = clock.sleep_until_ns, clock.now_ns
     append = log.append if log is not None else None
     skip = overrun == "skip"
+    separate_perf = perf != now
     i = 0
     k = 0
     start = now() + delay_ns
@@ -341,6 +342,7 @@ def _cycles(
             d = start + k * Ts_ns
             sleep_until(d)
             t0 = now()
+            p0 = perf() if separate_perf else t0
             late = t0 - d
             cF, cx = read(k)
             Fm = F_min + F_lsb * cF
@@ -353,7 +355,7 @@ def _cycles(
                 rF, rx = refs_l[k]
                 F, x = (tr[0], tr[1]) if backend.has_truth else (Fm, xm)
                 row = (t, rF, rx, F, x, Fm, xm, u_safe, u_safe, tr[2], tr[3], tr[4], tr[5],
-                       late * 1e-9, (perf() - t0) * 1e-9, 0.0)  # fmt: skip
+                       late * 1e-9, (perf() - p0) * 1e-9, 0.0)  # fmt: skip
                 data[i] = row
                 i += 1
                 if append is not None:
@@ -388,7 +390,7 @@ def _cycles(
             else:
                 F, x = Fm, xm
             row = (t, rF, rx, F, x, Fm, xm, ua, ub, tr[2], tr[3], tr[4], tr[5],
-                   late * 1e-9, (t1 - t0) * 1e-9, float(missed))  # fmt: skip
+                   late * 1e-9, (t1 - p0) * 1e-9, float(missed))  # fmt: skip
             data[i] = row
             i += 1
             if append is not None:

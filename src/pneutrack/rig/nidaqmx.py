@@ -130,7 +130,7 @@ def load_nidaqmx_config(path: str | Path | None) -> NidaqmxConfig:
 
 def _import_nidaqmx() -> ModuleType:
     try:
-        import nidaqmx  # type: ignore[import-not-found]
+        import nidaqmx
     except ImportError:
         raise ParameterError(
             "backend nidaqmx: the nidaqmx package is not installed "

@@ -52,6 +52,8 @@ class SimBackend(RigBackend):
     def _on_configure(self) -> None:
         # Warm up (the first plant step loads or compiles numba code), then start at rest.
         c = self.calibration.centre_counts
+        self.vrig.read()
+        self.vrig.true_outputs()
         self.vrig.write((c, c))
         self.vrig.reset()
 

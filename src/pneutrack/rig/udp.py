@@ -260,6 +260,8 @@ class RigServer:
         self._stop = threading.Event()
         # Warm up: the first plant step loads (or compiles) numba code, which can take
         # seconds; do it before the first client is waiting on a 20 ms watchdog.
+        self.vrig.read()
+        self.vrig.true_outputs()
         self.vrig.write((c, c))
         self.vrig.reset()
 

@@ -1,0 +1,103 @@
+"""Benchmark: lateness of the real-time loop at 1 kHz on this machine (real clock).
+
+Run ``python benchmarks/bench_loop.py [--seconds 10] [--controller proposed] [--no-log]``.
+For each back-end (``sim`` in-process; ``udp`` against ``pneutrack rig-server`` in a
+second process) it runs the controller at rest for the given time on
+:class:`pneutrack.rig.clock.MonotonicClock` with the crash-proof log enabled (as
+``pneutrack run`` does) and prints the median, 99th percentile and maximum lateness
+(wake-up time minus deadline), the compute time (read + step + write) and the missed
+deadlines. Target (issue 5): p99 lateness < 200 us and no missed deadline in 10 s
+against sim. Figures are printed, never asserted; a loaded machine shows in the max.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from pneutrack.design import build_controller
+from pneutrack.params import Rig
+from pneutrack.plant import make_plant
+from pneutrack.rig.clock import MonotonicClock
+from pneutrack.rig.log import ChunkedLog
+from pneutrack.rig.loop import LOOP_CHANNELS, LoopResult, run_loop
+from pneutrack.rig.sim import SimBackend
+from pneutrack.rig.udp import UdpBackend
+
+
+def _report(name: str, r: LoopResult) -> None:
+    tm = r.timing
+    la, co = tm["lateness_us"], tm["compute_us"]
+    print(
+        f"{name:4s} {r.status:10s} {len(r):6d} samples | lateness us: median {la['median']:7.1f} "
+        f"p99 {la['p99']:7.1f} max {la['max']:8.1f} | compute us: median {co['median']:6.1f} "
+        f"p99 {co['p99']:6.1f} max {co['max']:8.1f} | missed {tm['missed_deadlines']}, "
+        f"overruns {tm['overruns']}"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--controller", default="proposed")
+    ap.add_argument("--no-log", action="store_true", help="run without the chunked log")
+    ap.add_argument("--only", choices=("sim", "udp"), default=None)
+    args = ap.parse_args()
+
+    rig = Rig()
+    n = int(round(args.seconds / rig.timing.Ts))
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
+    ctrl = build_controller(rig, args.controller)
+    print(
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+        f"load {os.getloadavg()[0]:.2f}, Python {platform.python_version()}; "
+        f"{args.controller} (order {ctrl.order}), {args.seconds:g} s at {1 / rig.timing.Ts:g} Hz, "
+        f"log {'off' if args.no_log else 'on'}"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.only in (None, "sim"):
+            log = None if args.no_log else ChunkedLog(Path(tmp) / "sim.csv", LOOP_CHANNELS)
+            try:
+                r = run_loop(
+                    SimBackend(make_plant(rig, "rig"), n_samples=n + 2), ctrl, refs, rig=rig,
+                    clock=MonotonicClock(), log=log,
+                )  # fmt: skip
+            finally:
+                if log is not None:
+                    log.close()
+            _report("sim", r)
+        if args.only in (None, "udp"):
+            server = subprocess.Popen(
+                [sys.executable, "-m", "pneutrack.commands.rig_server", "--port", "0"],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            try:
+                assert server.stdout is not None
+                port = int(server.stdout.readline().rsplit(":", 1)[1])
+                log = None if args.no_log else ChunkedLog(Path(tmp) / "udp.csv", LOOP_CHANNELS)
+                try:
+                    r = run_loop(
+                        UdpBackend("127.0.0.1", port, rig, timeout=0.5 * rig.timing.Ts), ctrl,
+                        refs, rig=rig, clock=MonotonicClock(), log=log,
+                    )  # fmt: skip
+                finally:
+                    if log is not None:
+                        log.close()
+                _report("udp", r)
+            finally:
+                server.terminate()
+                server.wait(timeout=5)
+    time.sleep(0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,252 @@
+"""``pneutrack run``: a scenario against a rig in real time, with interlocks and a live log.
+
+Writes the same run directory as ``pneutrack simulate`` (rig.toml, scenario.toml,
+controller.json, log.csv, manifest.json). ``log.csv`` has the columns of
+:data:`pneutrack.sim.CHANNELS` followed by the timing columns ``lateness``,
+``compute_time`` [s] and ``missed``; it is written in fsync'ed chunks while the run goes
+on, and ``manifest.json`` is written with ``status: "running"`` before the first sample
+and replaced at the end (``completed``, ``tripped: <interlock>``, ``interrupted``,
+``rig fault: ...``), with timing statistics, the interlock log and back-end counters.
+For back-ends that do not know the true plant outputs, the ``F`` and ``x`` columns repeat
+the measurements and the pressures are NaN (manifest ``backend.true_outputs``).
+
+Exit codes: 0 completed; 2 tripped, rig fault or bad input (one line on stderr);
+130 interrupted (Ctrl-C or SIGTERM), valves centred, log kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import TYPE_CHECKING
+
+from pneutrack.commands._common import (
+    add_controller,
+    add_design_overrides,
+    add_rig,
+    non_negative_int,
+    positive_float,
+)
+
+if TYPE_CHECKING:
+    from pneutrack.params import Rig
+    from pneutrack.rig.interface import RigBackend
+
+NAME = "run"
+HELP = "run a scenario against a rig (sim, udp://HOST:PORT, nidaqmx) in real time"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``run``."""
+    p.add_argument(
+        "--backend",
+        default="sim",
+        metavar="sim|udp://HOST:PORT|nidaqmx",
+        help="rig back-end (default sim); udp takes ?timeout=S&max_missed=N",
+    )
+    p.add_argument(
+        "--scenario", required=True, metavar="NAME|FILE", help="fig7a ... fig10b or a TOML file"
+    )
+    add_controller(p)
+    add_rig(p)
+    add_design_overrides(p)
+    p.add_argument(
+        "--seed", type=non_negative_int, default=0, help="sensor-noise seed of the sim back-end"
+    )
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument(
+        "--realtime", dest="fast", action="store_false", help="pace on the wall clock (default)"
+    )
+    pace.add_argument(
+        "--fast",
+        dest="fast",
+        action="store_true",
+        help="as fast as possible on a fake clock (sim, udp; timing statistics are then void)",
+    )
+    p.set_defaults(fast=False)
+    p.add_argument(
+        "--overrun",
+        choices=("skip", "catch-up"),
+        default="skip",
+        help="what to do after a cycle overruns the next deadline (default skip)",
+    )
+    p.add_argument(
+        "--duration", type=positive_float, metavar="S", help="override the scenario's duration [s]"
+    )
+    p.add_argument(
+        "--chunk",
+        type=non_negative_int,
+        default=100,
+        help="log rows per fsync'ed chunk (default 100)",
+    )
+    p.add_argument(
+        "--nidaqmx-config", metavar="FILE", default=None, help="TOML with a [nidaqmx] channel table"
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="run directory to write")
+
+
+def make_backend(
+    spec: str,
+    rig: Rig,
+    *,
+    seed: int,
+    fast: bool,
+    n_samples: int,
+    nidaqmx_config: str | None,
+) -> RigBackend:
+    """The back-end named by ``--backend`` (see :func:`run`)."""
+    from pneutrack.errors import ParameterError
+
+    if spec == "sim":
+        from pneutrack.plant import make_plant
+        from pneutrack.rig.sim import SimBackend
+
+        return SimBackend(make_plant(rig, "rig"), seed=seed, n_samples=n_samples + 2)
+    if spec.startswith("udp://"):
+        from pneutrack.rig.udp import UdpBackend, parse_udp_url
+
+        host, port, opts = parse_udp_url(spec)
+        timeout = opts.get("timeout", 5e-3 if fast else 0.5 * rig.timing.Ts)
+        return UdpBackend(
+            host,
+            port,
+            rig,
+            timeout=timeout,
+            max_missed=int(opts.get("max_missed", 10)),
+            connect_timeout=opts.get("connect_timeout", 2.0),
+        )
+    if spec == "nidaqmx":
+        if fast:
+            raise ParameterError("--fast: a hardware back-end runs on the wall clock only")
+        from pneutrack.rig.nidaqmx import NidaqmxBackend, load_nidaqmx_config
+
+        return NidaqmxBackend(rig, load_nidaqmx_config(nidaqmx_config))
+    raise ParameterError(f"--backend {spec!r}: allowed sim, udp://HOST:PORT, nidaqmx")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the scenario; see the module docstring for files and exit codes."""
+    import signal
+    import sys
+    import time
+    from pathlib import Path
+
+    from pneutrack.commands._common import load_rig_args
+    from pneutrack.design import build_controller
+    from pneutrack.errors import ParameterError
+    from pneutrack.params import rig_to_toml
+    from pneutrack.results import atomic_write_text, make_manifest, write_json
+    from pneutrack.rig.clock import FakeClock, MonotonicClock
+    from pneutrack.rig.log import ChunkedLog, RunRecorder
+    from pneutrack.rig.loop import LOOP_CHANNELS, run_loop
+    from pneutrack.scenarios import load_scenario
+
+    rig = load_rig_args(args)
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None:
+        scenario = scenario.with_duration(args.duration)
+    scenario.check(rig)
+    refs = scenario.references(rig)
+    if args.chunk < 1:
+        raise ParameterError("--chunk must be >= 1")
+    ctrl = build_controller(rig, args.controller, method=args.method, anti_windup=args.anti_windup)
+    backend = make_backend(
+        args.backend, rig, seed=args.seed, fast=args.fast, n_samples=len(refs),
+        nidaqmx_config=args.nidaqmx_config,
+    )  # fmt: skip
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "rig.toml", rig_to_toml(rig))
+    atomic_write_text(out / "scenario.toml", scenario.to_toml())
+    write_json(out / "controller.json", ctrl.to_dict())
+    clock = FakeClock() if args.fast else MonotonicClock()
+    base = make_manifest(
+        command=args.argv,
+        rig=rig,
+        seed=args.seed if args.backend == "sim" else None,
+        extra={
+            "kind": "rig run",
+            "backend": args.backend,
+            "plant": "rig" if args.backend == "sim" else args.backend,
+            "controller": ctrl.name,
+            "anti_windup": ctrl.anti_windup,
+            "method": ctrl.method,
+            "scenario": scenario.name,
+            "duration": scenario.duration,
+            "Ts": rig.timing.Ts,
+            "clock": "fake (as fast as possible)" if args.fast else "monotonic (real time)",
+            "overrun": args.overrun,
+            "channels": list(LOOP_CHANNELS),
+            "samples_planned": len(refs),
+        },
+    )
+    recorder = RunRecorder(out, base)
+    recorder.start()
+
+    def _term(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    old_term = signal.signal(signal.SIGTERM, _term)
+    t_wall = time.monotonic()
+    log = ChunkedLog(out / "log.csv", LOOP_CHANNELS, chunk=args.chunk)
+    result = None
+    try:
+        result = run_loop(
+            backend, ctrl, refs, rig=rig, clock=clock,
+            perf_ns=time.perf_counter_ns if args.fast else None, overrun=args.overrun, log=log,
+        )  # fmt: skip
+    except BaseException as exc:
+        log.close()
+        recorder.finish(f"error: {exc!r}", ended=f"error: {exc!r}", samples=log.rows_written)
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+    log.close()
+    summary = result.summary()
+    recorder.finish(
+        result.status, ended=result.status, wall_time=time.monotonic() - t_wall, **{
+            k: v for k, v in summary.items() if k != "status"
+        },
+    )  # fmt: skip
+    tm = result.timing
+    late = tm["lateness_us"]
+    print(
+        f"{scenario.name} / {ctrl.name} / {args.backend}: {result.status}, {len(result)} of "
+        f"{len(refs)} samples; lateness median {late['median']:.1f} us, p99 {late['p99']:.1f} us, "
+        f"max {late['max']:.1f} us; {tm['missed_deadlines']} missed deadlines -> {out}",
+        file=sys.stderr,
+    )
+    if result.status == "completed":
+        return 0
+    if result.status == "interrupted":
+        print(f"pneutrack {NAME}: interrupted, valves centred, log kept in {out}", file=sys.stderr)
+        return 130
+    msg = result.trip.describe() if result.trip is not None else result.status
+    print(f"pneutrack {NAME}: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pneutrack.commands.run ARGS``: the command without the dispatcher."""
+    import sys
+
+    from pneutrack.errors import PneutrackError
+
+    parser = argparse.ArgumentParser(prog="pneutrack run", description=HELP)
+    add_arguments(parser)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(argv)
+    args.argv = ["pneutrack", NAME, *argv]
+    args.command = NAME
+    try:
+        return run(args)
+    except PneutrackError as exc:
+        print(f"pneutrack {NAME}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"pneutrack {NAME}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
