@@ -1106,11 +1106,12 @@ def export_design(
 
         {"controller", "inputs": ["F_ref", "x_ref", "F", "x"], "outputs": ["u_a", "u_b"],
          "continuous": {"A", "B", "C", "D"},
-         "discrete": {"Ts", "method", "A", "B", "C", "D"},
+         "discrete": {"Ts", "method", "A", "B", "C", "D", "u_max", "anti_windup", "L"},
          "derived": {"eta", "K_E", "beta", "alpha", "h": [h2, h1, h0], "g": [g4, ..., g0]}}
 
-    ``anti_windup`` does not change (A, B, C, D); it is accepted for symmetry with
-    :func:`build_controller` (its gain L is not part of this format).
+    ``anti_windup`` does not change (A, B, C, D); the saturation ``u_max`` [V] and the
+    anti-windup gain ``L`` (n, 2) of ``x+ = A x + B w + L (sat(u) - u)`` (zeros when off)
+    complete the discrete controller beyond the required keys.
 
     Raises
     ------
@@ -1132,6 +1133,9 @@ def export_design(
             "B": ctrl.B.tolist(),
             "C": ctrl.C.tolist(),
             "D": ctrl.D.tolist(),
+            "u_max": ctrl.u_max,
+            "anti_windup": ctrl.anti_windup,
+            "L": ctrl.L.tolist(),
         },
         "derived": d.derived(),
     }
