@@ -62,7 +62,9 @@ class ChunkedLog:
         self._pending: list[str] = []
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         self._write_now((",".join(self.channels) + "\n").encode("utf-8"), 0)
-        self._queue: queue.SimpleQueue[tuple[bytes, int] | None] = queue.SimpleQueue()
+        self._queue: queue.SimpleQueue[tuple[bytes, int] | threading.Event | None] = (
+            queue.SimpleQueue()
+        )
         self._thread = threading.Thread(target=self._writer, name="pneutrack-log", daemon=True)
         self._thread.start()
         self._closed = False
@@ -81,6 +83,9 @@ class ChunkedLog:
             item = self._queue.get()
             if item is None:
                 return
+            if isinstance(item, threading.Event):
+                item.set()
+                continue
             try:
                 self._write_now(*item)
             except BaseException as exc:  # noqa: BLE001 - reported by close()
@@ -100,6 +105,13 @@ class ChunkedLog:
             self._queue.put((("\n".join(self._pending) + "\n").encode("utf-8"), n))
             self.rows_queued += n
             self._pending = []
+
+    def sync(self, timeout: float = 5.0) -> bool:
+        """Queue the pending rows and wait until the writer has put them on disk."""
+        self.flush()
+        done = threading.Event()
+        self._queue.put(done)
+        return done.wait(timeout)
 
     def close(self) -> None:
         """Write what is pending, wait for the writer, close the file; idempotent.

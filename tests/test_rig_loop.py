@@ -1,0 +1,283 @@
+"""The real-time loop: equivalence with simulate, overrun policies, lifecycle, logs.
+
+All on the fake clock: no test here sleeps on the real clock.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from pneutrack.design import build_controller
+from pneutrack.errors import ParameterError, RigFault
+from pneutrack.params import Rig
+from pneutrack.plant import make_plant
+from pneutrack.results import read_log_csv
+from pneutrack.rig import FakeClock, LifecycleState, run_loop
+from pneutrack.rig.calibration import Calibration
+from pneutrack.rig.faults import FaultyBackend
+from pneutrack.rig.log import ChunkedLog, RunRecorder
+from pneutrack.rig.loop import LOOP_CHANNELS
+from pneutrack.rig.sim import SimBackend
+from pneutrack.sim import CHANNELS, simulate
+
+# Rate limits far above anything a step asks for: the limiter is then the identity
+# (it assigns the request when within one step), so the loop must equal simulate().
+NO_LIMIT = {"ref_rate_x": 1e9, "ref_rate_F": 1e12}
+
+
+def step_refs(rig: Rig, n: int, k0: int = 200, dF: float = 500.0, dx: float = 0.05) -> np.ndarray:
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
+    refs[k0:, 0] += dF
+    refs[k0:, 1] += dx
+    return refs
+
+
+@pytest.fixture(scope="module")
+def rig() -> Rig:
+    return Rig().with_overrides(safety=NO_LIMIT)
+
+
+@pytest.fixture(scope="module")
+def plant(rig: Rig):  # type: ignore[no-untyped-def]
+    return make_plant(rig, "rig")
+
+
+@pytest.mark.parametrize("name", ["p", "proposed"])
+@pytest.mark.parametrize("delay", [0, 1])
+def test_loop_on_sim_backend_equals_simulate(name: str, delay: int) -> None:
+    """Fake clock + sim back-end reproduces pneutrack.sim.simulate (same seed), every column."""
+    rig = Rig().with_overrides(safety=NO_LIMIT, timing={"delay_samples": delay})
+    plant = make_plant(rig, "rig")
+    ctrl = build_controller(rig, name)
+    refs = step_refs(rig, 3000)
+    ref = simulate(plant, ctrl, refs, seed=7)
+    res = run_loop(
+        SimBackend(plant, seed=7, n_samples=3100), ctrl, refs, rig=rig, clock=FakeClock()
+    )
+    assert res.status == "completed"
+    assert res.channels[: len(CHANNELS)] == CHANNELS
+    assert len(res) == len(ref)
+    got = res.data[:, : len(CHANNELS)]
+    # t: k * Ts here, k * (Ts / substeps * substeps) in simulate -> round-off only.
+    np.testing.assert_allclose(got[:, 0], ref.data[:, 0], rtol=0, atol=1e-12)
+    # Every other column: the same operations in the same order -> bit-identical;
+    # allow 1e-9 relative in case a compiler reorders a sum.
+    np.testing.assert_allclose(got[:, 1:], ref.data[:, 1:], rtol=1e-9, atol=1e-9)
+    assert np.all(res["lateness"] == 0.0) and np.all(res["missed"] == 0.0)
+
+
+def test_rate_limiter_ramps_steps_with_default_limits(plant) -> None:  # type: ignore[no-untyped-def]
+    rig = Rig()  # default [safety]: 2 m/s, 2e5 N/s
+    ctrl = build_controller(rig, "p")
+    refs = step_refs(rig, 600)
+    res = run_loop(
+        SimBackend(make_plant(rig), seed=1, n_samples=700), ctrl, refs, rig=rig, clock=FakeClock()
+    )
+    assert res.status == "completed"
+    dx = np.diff(res["x_ref"])
+    dF = np.diff(res["F_ref"])
+    assert np.max(np.abs(dx)) <= rig.safety.ref_rate_x * rig.timing.Ts * (1 + 1e-12)
+    assert np.max(np.abs(dF)) <= rig.safety.ref_rate_F * rig.timing.Ts * (1 + 1e-12)
+    # The ramp ends at the request: 0.05 m at 2 mm per sample is 24 limited samples,
+    # then the remaining 2 mm (within one step) is assigned exactly.
+    assert res["x_ref"][260] == refs[260, 1]
+    assert res.interlocks["ref_limited_samples"] == 24
+
+
+def stall_at(clock: FakeClock, k_stall: int, dt_ns: int):  # type: ignore[no-untyped-def]
+    def on_read(k: int) -> None:
+        if k == k_stall:
+            clock.advance(dt_ns)
+
+    return on_read
+
+
+def test_skip_policy_drops_passed_deadlines_and_rig_holds_command(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+    clock = FakeClock()
+    inner = SimBackend(plant, seed=2, n_samples=700)
+    be = FaultyBackend(inner, on_read=stall_at(clock, 100, 2_500_000))  # 2.5 Ts late
+    res = run_loop(be, build_controller(rig, "p"), step_refs(rig, 500), rig=rig, clock=clock)
+    assert res.status == "completed"
+    t = res["t"]
+    # Sample 100 ended 2.5 Ts late: deadlines 101 and 102 were dropped, 103 served.
+    k = np.rint(t / rig.timing.Ts).astype(int)
+    assert 101 not in k and 102 not in k and 103 in k
+    assert res["missed"][100] == 2.0
+    assert res.timing["missed_deadlines"] == 2
+    assert len(res) == 498
+    # The virtual rig held the last command over the two skipped samples.
+    assert inner.counters()["catch_up_samples"] == 2
+    assert inner.vrig.k == 500
+
+
+def test_catch_up_policy_serves_every_sample(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+    clock = FakeClock()
+    be = FaultyBackend(
+        SimBackend(plant, seed=2, n_samples=700), on_read=stall_at(clock, 100, 2_500_000)
+    )
+    res = run_loop(
+        be,
+        build_controller(rig, "p"),
+        step_refs(rig, 500),
+        rig=rig,
+        clock=clock,
+        overrun="catch-up",
+    )
+    assert res.status == "completed"
+    assert len(res) == 500
+    late = res["lateness"]
+    # 101 starts 1.5 Ts late (missed), 102 0.5 Ts late, then on time again.
+    np.testing.assert_allclose(late[101:104], [1.5e-3, 0.5e-3, 0.0], rtol=0, atol=1e-12)
+    assert res["missed"][101] == 1.0 and res["missed"][102] == 0.0
+    assert res.timing["overruns"] >= 2
+
+
+def test_bad_arguments(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+    ctrl = build_controller(rig, "p")
+    be = SimBackend(plant, n_samples=10)
+    with pytest.raises(ParameterError, match="overrun policy"):
+        run_loop(be, ctrl, step_refs(rig, 5), rig=rig, clock=FakeClock(), overrun="late")
+    with pytest.raises(ParameterError, match="shape"):
+        run_loop(be, ctrl, np.zeros((5, 3)), rig=rig, clock=FakeClock())
+    other = Rig().with_overrides(timing={"Ts": 2e-3})
+    with pytest.raises(ParameterError, match="differs"):
+        run_loop(be, build_controller(other, "p"), step_refs(rig, 5), rig=rig, clock=FakeClock())
+
+
+# --- lifecycle --------------------------------------------------------------------------
+
+
+def test_lifecycle_write_refused_unless_active(plant) -> None:  # type: ignore[no-untyped-def]
+    be = SimBackend(plant, n_samples=100)
+    cal = Calibration.from_rig(plant.rig)
+    c = cal.centre_counts
+    assert c == 2048  # 5 V on 12 bits over 0-10 V: 2047.5 rounds up
+    with pytest.raises(RigFault, match="write refused"):
+        be.write((c, c))
+    be.configure()
+    assert be.state is LifecycleState.INACTIVE
+    be.read(0)  # reading is allowed while inactive
+    with pytest.raises(RigFault, match="write refused"):
+        be.write((c, c))
+    be.activate()
+    be.write((3000, 1000))
+    assert be.held_counts == (3000, 1000)
+    with pytest.raises(RigFault, match="outside"):
+        be.write((5000, 0))
+    assert be.state is LifecycleState.FAULT and be.held_counts == (c, c)
+    with pytest.raises(RigFault, match="write refused"):
+        be.write((c, c))
+    be.deactivate()
+    be.activate()
+    be.write((3000, 1000))
+    be.deactivate()
+    assert be.held_counts == (c, c) and be.command_counts == (c, c)
+    be.close()
+    assert be.state is LifecycleState.FINALIZED
+
+
+@pytest.mark.parametrize("exc", [RuntimeError, KeyboardInterrupt])
+def test_context_manager_reaches_safe_state_on_every_exit(plant, exc: type[BaseException]) -> None:  # type: ignore[no-untyped-def]
+    be = SimBackend(plant, n_samples=100)
+    c = be.calibration.centre_counts
+    with pytest.raises(exc):
+        with be:
+            assert be.state is LifecycleState.ACTIVE
+            be.read(0)
+            be.write((4000, 100))
+            raise exc()
+    assert be.held_counts == (c, c)
+    assert be.state is LifecycleState.FINALIZED
+    assert any(e["event"] == "safe_state" for e in be.events)
+
+
+def test_keyboard_interrupt_in_loop_leaves_valves_centred(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+    be = SimBackend(plant, seed=0, n_samples=700)
+
+    def ctrl_c(k: int) -> None:
+        if k == 250:
+            raise KeyboardInterrupt
+
+    res = run_loop(
+        be,
+        build_controller(rig, "p"),
+        step_refs(rig, 600),
+        rig=rig,
+        clock=FakeClock(),
+        on_sample=ctrl_c,
+    )
+    assert res.status == "interrupted"
+    assert len(res) == 251
+    c = be.calibration.centre_counts
+    assert be.held_counts == (c, c)
+    assert res.backend["final_command_counts"] == [c, c]
+
+
+def test_read_fault_is_a_rig_fault_in_safe_state(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+    def broken(k: int, cF: float, cx: float) -> tuple[float, float]:
+        if k == 50:
+            raise OSError("cable pulled")
+        return cF, cx
+
+    inner = SimBackend(plant, seed=0, n_samples=200)
+    ctrl = build_controller(rig, "p")
+    res = run_loop(
+        FaultyBackend(inner, broken), ctrl, step_refs(rig, 100, 10), rig=rig, clock=FakeClock()
+    )
+    assert res.status.startswith("rig fault") and "cable pulled" in res.status
+    assert len(res) == 50
+    c = inner.calibration.centre_counts
+    assert inner.held_counts == (c, c)
+
+
+# --- logs -------------------------------------------------------------------------------
+
+
+def test_chunked_log_is_readable_mid_run_and_complete_at_the_end(tmp_path, rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+    path = tmp_path / "log.csv"
+    seen: list[int] = []
+    log = ChunkedLog(path, LOOP_CHANNELS, chunk=100)
+
+    def peek(k: int) -> None:
+        if k == 350:
+            # Wait for the writer thread (not the loop's clock) to put queued chunks on
+            # disk, without flushing the 50 rows still pending in the loop.
+            done = threading.Event()
+            log._queue.put(done)
+            assert done.wait(5.0)
+            seen.append(len(read_log_csv(path)))
+
+    be = SimBackend(plant, seed=0, n_samples=700)
+    ctrl = build_controller(rig, "p")
+    res = run_loop(
+        be, ctrl, step_refs(rig, 600), rig=rig, clock=FakeClock(), log=log, on_sample=peek
+    )
+    log.close()
+    assert seen == [300]  # three complete chunks on disk at sample 350
+    back = read_log_csv(path)
+    assert back.channels == LOOP_CHANNELS
+    np.testing.assert_array_equal(back.data, res.data)  # repr round-trips float64 exactly
+
+
+def test_read_log_tolerates_a_cut_last_line(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    path = tmp_path / "log.csv"
+    with ChunkedLog(path, ("t", "a"), chunk=2) as log:
+        for i in range(5):
+            log.append((float(i), 2.0 * i))
+    with open(path, "a", encoding="utf-8") as fh:
+        fh.write("5.0,")  # killed in the middle of a row
+    assert len(read_log_csv(path)) == 5
+
+
+def test_run_recorder_provisional_then_final(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from pneutrack.results import read_json
+
+    rec = RunRecorder(tmp_path, {"command": ["x"]})
+    rec.start()
+    assert read_json(tmp_path / "manifest.json")["status"] == "running"
+    rec.finish("tripped: force_limit", samples=3)
+    man = read_json(tmp_path / "manifest.json")
+    assert man["status"] == "tripped: force_limit" and man["samples"] == 3
