@@ -1,0 +1,187 @@
+"""Every interlock trips on its fault, in the safe state, and not on a clean run (fake clock)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pneutrack.design import build_controller
+from pneutrack.params import Rig
+from pneutrack.plant import make_plant
+from pneutrack.rig import FakeClock, Interlocks, LifecycleState, RefRateLimiter, run_loop
+from pneutrack.rig.calibration import Calibration
+from pneutrack.rig.faults import FaultyBackend
+from pneutrack.rig.sim import SimBackend
+
+
+def step_refs(rig: Rig, n: int, k0: int = 200, dF: float = 500.0, dx: float = 0.05) -> np.ndarray:
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
+    refs[k0:, 0] += dF
+    refs[k0:, 1] += dx
+    return refs
+
+
+def run(rig: Rig, refs: np.ndarray, *, controller: str = "p", fault=None, on_read=None, clock=None):  # type: ignore[no-untyped-def]
+    inner = SimBackend(make_plant(rig, "rig"), seed=4, n_samples=len(refs) + 10)
+    be = FaultyBackend(inner, fault, on_read) if (fault or on_read) else inner
+    res = run_loop(be, build_controller(rig, controller), refs, rig=rig, clock=clock or FakeClock())
+    return res, inner, be
+
+
+def assert_tripped_safe(res, inner, be, interlock: str) -> None:  # type: ignore[no-untyped-def]
+    assert res.status == f"tripped: {interlock}", res.status
+    assert res.trip is not None and res.trip.interlock == interlock
+    c = inner.calibration.centre_counts
+    assert inner.held_counts == (c, c), "valves must be centred"
+    assert be.state is LifecycleState.FINALIZED
+    # The trip is the last row; a sensor trip replaces that sample's command by the centre
+    # (the watchdog trips after the sample's command was applied, then centres).
+    if interlock != "watchdog":
+        assert res["u_a"][-1] == res["u_b"][-1] == inner.calibration.command(c)
+    trip = res.interlocks["trips"][0]
+    assert trip["interlock"] == interlock and interlock in trip["message"]
+    assert trip["t"] == pytest.approx(res["t"][-1], abs=1e-12)
+    # The fault event came before deactivation, with the safe state first.
+    kinds = [e["event"] for e in be.events]
+    i_fault = kinds.index("fault")
+    assert kinds[i_fault - 1] == "safe_state"
+
+
+@pytest.mark.parametrize("controller", ["p", "proposed"])
+def test_clean_step_run_trips_nothing(controller: str) -> None:
+    """Fig. 8-like steps with the default [safety] table: no interlock fires."""
+    rig = Rig()
+    res, _, _ = run(rig, step_refs(rig, 4000), controller=controller)
+    assert res.status == "completed"
+    assert res.interlocks["trips"] == []
+
+
+def test_clean_run_at_rest_with_noiseless_quantized_sensors_does_not_trip_stuck() -> None:
+    """No sensor noise: the counts repeat for seconds, but the valves stay near centre."""
+    rig = Rig().with_overrides(
+        sensors={"x_noise": 0.0, "F_noise": 0.0}, safety={"stuck_samples": 50}
+    )
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (3000, 1))
+    res, _, _ = run(rig, refs, controller="proposed")
+    assert res.status == "completed"
+    assert np.ptp(res["x_meas"][1000:]) == 0.0  # the reading really is constant
+
+
+def test_soft_position_limit() -> None:
+    rig = Rig().with_overrides(safety={"x_soft_max": 0.17})
+    res, inner, be = run(rig, step_refs(rig, 2000))  # x_ref 0.193 > 0.17
+    assert_tripped_safe(res, inner, be, "x_soft_limit")
+    assert res.trip.values["x_meas"] > 0.17
+    assert res.trip.sample > 200
+
+
+def test_force_limit() -> None:
+    rig = Rig().with_overrides(safety={"F_limit": 300.0})
+    res, inner, be = run(rig, step_refs(rig, 2000, dx=0.0))  # 500 N > 300 N
+    assert_tripped_safe(res, inner, be, "force_limit")
+    assert abs(res.trip.values["F_meas"]) > 300.0
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_sensor_nan(bad: float) -> None:
+    rig = Rig()
+    res, inner, be = run(
+        rig, step_refs(rig, 500), fault=lambda k, cF, cx: (bad, cx) if k >= 300 else (cF, cx)
+    )
+    assert_tripped_safe(res, inner, be, "sensor_nan")
+    assert res.trip.sample == 300
+
+
+@pytest.mark.parametrize("which", ["F0", "Ftop", "x0", "xtop"])
+def test_sensor_out_of_range(which: str) -> None:
+    rig = Rig()
+    top = Calibration.from_rig(rig).F_top
+
+    def fault(k: int, cF: float, cx: float) -> tuple[float, float]:
+        if k < 300:
+            return cF, cx
+        return {
+            "F0": (0.0, cx),
+            "Ftop": (float(top), cx),
+            "x0": (cF, 0.0),
+            "xtop": (cF, float(top)),
+        }[which]
+
+    res, inner, be = run(rig, step_refs(rig, 500), fault=fault)
+    assert_tripped_safe(res, inner, be, "sensor_range")
+    assert res.trip.sample == 300
+
+
+def test_stuck_position_sensor_while_valve_open() -> None:
+    """The potentiometer freezes just before a 50 mm step: u_b saturates, x must move."""
+    rig = Rig().with_overrides(safety={"stuck_samples": 100})
+    frozen: dict[str, float] = {}
+
+    def fault(k: int, cF: float, cx: float) -> tuple[float, float]:
+        if k >= 190:
+            frozen.setdefault("x", cx)
+            return cF, frozen["x"]
+        return cF, cx
+
+    res, inner, be = run(rig, step_refs(rig, 1500, dF=0.0), fault=fault)
+    assert_tripped_safe(res, inner, be, "sensor_stuck")
+    assert res.trip.values["sensor"] == "x"
+    assert abs(res.trip.values["u_b"]) >= res.trip.values["stuck_u"]
+    # The step starts at 200, then the command is far from centre for 100 samples.
+    assert 300 <= res.trip.sample <= 310
+
+
+def test_stuck_force_sensor_while_valve_open() -> None:
+    rig = Rig().with_overrides(safety={"stuck_samples": 100})
+    res, inner, be = run(
+        rig,
+        step_refs(rig, 1500, dx=0.0, dF=800.0),
+        fault=lambda k, cF, cx: (2100.0, cx) if k >= 150 else (cF, cx),
+    )
+    assert_tripped_safe(res, inner, be, "sensor_stuck")
+    assert res.trip.values["sensor"] == "F"
+
+
+def test_watchdog_after_consecutive_missed_deadlines() -> None:
+    rig = Rig().with_overrides(safety={"watchdog_missed": 5})
+    clock = FakeClock()
+
+    def stall(k: int) -> None:
+        if k == 100:
+            clock.advance(3_200_000)  # 3 deadlines dropped: below the limit
+        if k == 200:
+            clock.advance(6_500_000)  # 6 dropped: trips
+
+    res, inner, be = run(rig, step_refs(rig, 500), on_read=stall, clock=clock)
+    assert_tripped_safe(res, inner, be, "watchdog")
+    assert res.trip.sample == 200
+    assert res.trip.values["consecutive_missed"] == 6.0
+    assert res.timing["missed_deadlines"] == 9
+
+
+def test_watchdog_counts_consecutive_only() -> None:
+    rig = Rig().with_overrides(safety={"watchdog_missed": 3})
+    clock = FakeClock()
+    res, _, _ = run(
+        rig,
+        step_refs(rig, 600),
+        on_read=lambda k: clock.advance(2_100_000) if k % 50 == 0 else None,
+        clock=clock,
+    )
+    assert res.status == "completed"  # 2 missed at a time, each followed by on-time samples
+    assert res.timing["missed_deadlines"] > 10
+
+
+def test_interlock_unit_order_and_limiter() -> None:
+    rig = Rig()
+    ilk = Interlocks(rig.safety, Calibration.from_rig(rig), rig.valve.u_max)
+    assert ilk.check_reading(0, 0.0, 2048, 1953, 0.0, 0.143) is None
+    assert ilk.check_reading(1, 0.0, math.nan, 0, 0.0, 0.0).interlock == "sensor_nan"  # type: ignore[union-attr]
+    assert ilk.check_reading(1, 0.0, 2048, 0, 0.0, 0.0).interlock == "sensor_range"  # type: ignore[union-attr]
+    lim = RefRateLimiter(1000.0, 1.0, 1e-3)
+    lim.start(0.0, 0.1)
+    assert lim.step(5.0, 0.2) == (1.0, 0.101)
+    assert lim.step(1.5, 0.1015) == (1.5, 0.1015)  # within one step: assigned exactly
+    assert lim.limited_samples == 1
