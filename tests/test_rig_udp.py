@@ -1,0 +1,369 @@
+"""UDP protocol, rig server and client: framing, dropping rules, watchdog, and the loop
+against a rig server in a second process (loopback, every wait bounded by a timeout)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from pneutrack import cli
+from pneutrack.design import build_controller
+from pneutrack.params import Rig
+from pneutrack.plant import make_plant
+from pneutrack.results import read_log_csv
+from pneutrack.rig import FakeClock, MonotonicClock, run_loop
+from pneutrack.rig.faults import UdpFaultProxy
+from pneutrack.rig.log import ChunkedLog
+from pneutrack.rig.loop import LOOP_CHANNELS
+from pneutrack.rig.sim import SimBackend
+from pneutrack.rig.udp import (
+    COMMAND,
+    FLAG_RESET,
+    FLAG_SAFE,
+    FLAG_TRUTH,
+    FLAG_WATCHDOG,
+    HELLO,
+    SAFE,
+    STATE,
+    FrameError,
+    RigServer,
+    UdpBackend,
+    decode,
+    encode,
+    parse_udp_url,
+)
+from pneutrack.sim import simulate
+
+NO_LIMIT = {"ref_rate_x": 1e9, "ref_rate_F": 1e12}
+
+
+def server_cmd(*args: str) -> list[str]:
+    """`python -m pneutrack rig-server` (or the module itself while the CLI lacks it)."""
+    if "rig_server" in cli.COMMANDS:
+        return [sys.executable, "-m", "pneutrack", "rig-server", *args]
+    return [sys.executable, "-m", "pneutrack.commands.rig_server", *args]
+
+
+class Server:
+    def __init__(self, *args: str) -> None:
+        self.proc = subprocess.Popen(
+            server_cmd("--port", "0", *args),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()  # bounded: the fixture's timeout kills a hung one
+        assert "listening on udp://" in line, line + (
+            self.proc.stderr.read() if self.proc.stderr else ""
+        )
+        self.port = int(line.rsplit(":", 1)[1])
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+
+
+@pytest.fixture()
+def server() -> Iterator[Server]:
+    s = Server("--seed", "3")
+    yield s
+    s.stop()
+
+
+def step_refs(rig: Rig, n: int, k0: int = 200) -> np.ndarray:
+    """fig8a's shape: +500 N and +0.05 m steps."""
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
+    refs[k0:, 0] += 500.0
+    refs[k0:, 1] += 0.05
+    return refs
+
+
+def fig8a_refs(rig: Rig) -> np.ndarray:
+    try:
+        from pneutrack.scenarios import load_scenario
+
+        return load_scenario("fig8a", rig).references(rig)
+    except Exception:  # noqa: BLE001 - the lead's module may not have landed yet
+        return step_refs(rig, 5000, 500)
+
+
+def errors_after(res, k0: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """RMS tracking errors (true outputs) after sample k0 [N, m]."""
+    e_f = res["F_ref"][k0:] - res["F"][k0:]
+    e_x = res["x_ref"][k0:] - res["x"][k0:]
+    return float(np.sqrt(np.mean(e_f**2))), float(np.sqrt(np.mean(e_x**2)))
+
+
+# --- framing ----------------------------------------------------------------------------
+
+
+def test_frames_round_trip_and_sizes() -> None:
+    f = decode(encode(COMMAND, 17, 0, (1, 4095)))
+    assert (f.type, f.seq, f.payload) == (COMMAND, 17, (1, 4095))
+    st = encode(STATE, 5, 0, tuple(range(12)) + (99,), (1.0, 2.0, 3.0, 4.0, 5.0, 6.0))
+    g = decode(st)
+    assert (
+        g.flags & FLAG_TRUTH and g.truth == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0) and g.payload[-1] == 99
+    )
+    assert len(encode(HELLO, 0)) == 16 and len(encode(COMMAND, 0, 0, (0, 0))) == 24
+    assert len(encode(STATE, 0, 0, tuple(range(13)))) == 68 and len(st) == 116
+
+
+@pytest.mark.parametrize(
+    "mangle, match",
+    [
+        (lambda b: b[:-1], "CRC|short"),
+        (lambda b: b[:5], "short"),
+        (lambda b: bytes([b[0] ^ 1]) + b[1:], "CRC"),
+        (lambda b: b"XXXX" + b[4:], "CRC"),
+    ],
+)
+def test_damaged_frames_are_rejected(mangle, match: str) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(FrameError, match=match):
+        decode(mangle(encode(COMMAND, 1, 0, (2048, 2048))))
+
+
+def test_wrong_version_magic_type_length_with_valid_crc() -> None:
+    import struct
+    import zlib
+
+    def frame(magic: bytes, version: int, type_: int, payload: bytes) -> bytes:
+        body = struct.pack("<4sBBHI", magic, version, type_, 0, 0) + payload
+        return body + struct.pack("<I", zlib.crc32(body))
+
+    for data, match in (
+        (frame(b"PNTK", 2, COMMAND, b"\0" * 8), "version"),
+        (frame(b"ABCD", 1, COMMAND, b"\0" * 8), "magic"),
+        (frame(b"PNTK", 1, 9, b""), "unknown frame type"),
+        (frame(b"PNTK", 1, COMMAND, b"\0" * 4), "payload"),
+    ):
+        with pytest.raises(FrameError, match=match):
+            decode(data)
+
+
+def test_parse_udp_url() -> None:
+    assert parse_udp_url("udp://127.0.0.1:9000") == ("127.0.0.1", 9000, {})
+    assert parse_udp_url("udp://h:1?timeout=0.002&max_missed=5")[2] == {
+        "timeout": 0.002,
+        "max_missed": 5.0,
+    }
+    for bad in ("tcp://h:1", "udp://h", "udp://h:1?speed=3", "udp://h:1?timeout=-1"):
+        with pytest.raises(Exception, match="backend"):
+            parse_udp_url(bad)
+
+
+# --- server rules, in-process without sockets ---------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def rig_plant():  # type: ignore[no-untyped-def]
+    rig = Rig()
+    return rig, make_plant(rig, "rig")
+
+
+def test_server_drops_stale_duplicate_out_of_window_foreign_and_malformed(rig_plant) -> None:  # type: ignore[no-untyped-def]
+    _, plant = rig_plant
+    srv = RigServer(plant, port=0, max_gap=50)
+    try:
+        a, b = ("10.0.0.1", 1), ("10.0.0.2", 2)
+        assert decode(srv.handle(encode(HELLO, 0, FLAG_RESET), a, 0.0)).seq == 0  # type: ignore[arg-type]
+        r = decode(srv.handle(encode(COMMAND, 0, 0, (3000, 1000)), a, 0.0))  # type: ignore[arg-type]
+        assert r.seq == 1 and r.payload[2:4] == (3000, 1000)
+        assert srv.handle(encode(COMMAND, 0, 0, (4095, 0)), a, 0.0) is None  # duplicate
+        # Lost commands 1, 2: command 3 first holds (3000, 1000) over samples 1, 2.
+        r = decode(srv.handle(encode(COMMAND, 3, 0, (2500, 2500)), a, 0.0))  # type: ignore[arg-type]
+        assert r.seq == 4 and srv.vrig.k == 4
+        assert srv.handle(encode(COMMAND, 2, 0, (0, 0)), a, 0.0) is None  # reordered, late
+        assert srv.handle(encode(COMMAND, 500, 0, (0, 0)), a, 0.0) is None  # out of window
+        assert srv.handle(encode(COMMAND, 4, 0, (0, 0)), b, 0.0) is None  # foreign
+        assert srv.handle(b"garbage", a, 0.0) is None
+        assert srv.handle(encode(COMMAND, 4, 0, (5000, 0)), a, 0.0) is None  # counts out of range
+        assert srv.held == (2500, 2500)  # nothing dropped was applied
+        c = srv.counters
+        names = ("applied", "duplicate", "stale", "out_of_window", "foreign", "malformed")
+        assert tuple(c[n] for n in names) == (2, 1, 1, 1, 1, 2)
+    finally:
+        srv.close()
+
+
+def test_server_catch_up_equals_holding_the_command(rig_plant) -> None:  # type: ignore[no-untyped-def]
+    _, plant = rig_plant
+    srv = RigServer(plant, port=0, seed=5)
+    ref = SimBackend(plant, seed=5, n_samples=100)
+    try:
+        a = ("h", 1)
+        srv.handle(encode(HELLO, 0, FLAG_RESET), a, 0.0)
+        srv.handle(encode(COMMAND, 0, 0, (3000, 1500)), a, 0.0)
+        r = decode(srv.handle(encode(COMMAND, 5, 0, (2000, 2000)), a, 0.0))  # type: ignore[arg-type]
+        ref.configure()
+        ref.activate()
+        for k, counts in enumerate([(3000, 1500)] * 5 + [(2000, 2000)]):
+            ref.read(k)
+            ref.write(counts)
+        assert r.payload[:2] == tuple(int(v) for v in ref.read(6))
+    finally:
+        srv.close()
+
+
+def test_server_watchdog_centres_latches_and_refuses_until_reset(rig_plant) -> None:  # type: ignore[no-untyped-def]
+    _, plant = rig_plant
+    srv = RigServer(plant, port=0, watchdog=0.02)
+    try:
+        a = ("h", 1)
+        c = srv.cal.centre_counts
+        srv.handle(encode(HELLO, 0, FLAG_RESET), a, 0.0)
+        assert not srv.check_watchdog(100.0)  # not armed before the first command
+        srv.handle(encode(COMMAND, 0, 0, (4000, 100)), a, 100.0)
+        assert not srv.check_watchdog(100.019)
+        assert srv.check_watchdog(100.021)
+        assert srv.held == (c, c) and srv.counters["watchdog_trips"] == 1
+        r = decode(srv.handle(encode(COMMAND, 1, 0, (4000, 100)), a, 100.03))  # type: ignore[arg-type]
+        assert r.flags & FLAG_WATCHDOG and r.flags & FLAG_SAFE and srv.held == (c, c)
+        assert srv.counters["rejected"] == 1
+        srv.handle(encode(HELLO, 0, FLAG_RESET), a, 100.04)
+        r = decode(srv.handle(encode(COMMAND, 0, 0, (4000, 100)), a, 100.05))  # type: ignore[arg-type]
+        assert not r.flags & FLAG_WATCHDOG and srv.held == (4000, 100)
+        # SAFE centres and disarms: no watchdog trip afterwards.
+        r = decode(srv.handle(encode(SAFE, 1), a, 100.05))  # type: ignore[arg-type]
+        assert r.flags & FLAG_SAFE and not srv.check_watchdog(200.0)
+    finally:
+        srv.close()
+
+
+# --- against a server process ---------------------------------------------------------------
+
+
+def test_server_process_watchdog_on_wall_time(server: Server) -> None:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.settimeout(2.0)
+    s.connect(("127.0.0.1", server.port))
+    try:
+        s.send(encode(HELLO, 0, FLAG_RESET))
+        decode(s.recv(2048))
+        s.send(encode(COMMAND, 0, 0, (4000, 100)))
+        assert decode(s.recv(2048)).payload[2:4] == (4000, 100)
+        time.sleep(0.1)  # > 20 ms without a command (the server's own wall clock)
+        s.send(encode(HELLO, 0))  # status query
+        st = decode(s.recv(2048))
+        assert st.flags & FLAG_WATCHDOG and st.flags & FLAG_SAFE
+        assert st.payload[2:4] == (2048, 2048)
+    finally:
+        s.close()
+
+
+def test_loop_against_server_process_tracks_fig8a_like_in_process(server: Server) -> None:
+    """Lockstep on a fake client clock: with no frame lost the run equals simulate()."""
+    rig = Rig().with_overrides(safety=NO_LIMIT)
+    plant = make_plant(rig, "rig")
+    ctrl = build_controller(rig, "proposed")
+    refs = fig8a_refs(rig)
+    ref = simulate(plant, ctrl, refs, seed=3)
+    be = UdpBackend("127.0.0.1", server.port, rig, timeout=0.2)  # generous: a loaded machine
+    res = run_loop(be, ctrl, refs, rig=rig, clock=FakeClock())
+    assert res.status == "completed"
+    cnt = res.backend["counters"]
+    assert res.backend["true_outputs"] == "plant"
+    if cnt["missed"] == 0:
+        np.testing.assert_allclose(res.data[:, :13], ref.data, rtol=1e-9, atol=1e-9)
+    # Same tolerances as the in-process run, in any case: RMS errors after the steps.
+    k0 = int(np.argmax(np.abs(np.diff(refs[:, 1])) > 0)) + 500
+    e_ref = errors_after(ref, k0)
+    e_udp = errors_after(res, k0)
+    assert e_udp[0] == pytest.approx(e_ref[0], rel=0.05, abs=0.5)
+    assert e_udp[1] == pytest.approx(e_ref[1], rel=0.05, abs=5e-5)
+
+
+def test_loop_against_server_process_in_real_time(server: Server) -> None:
+    """Two seconds on the wall clock at 1 kHz (watchdog relaxed: the test machine is shared)."""
+    rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
+    refs = step_refs(rig, 2000, 500)
+    be = UdpBackend("127.0.0.1", server.port, rig, timeout=0.5e-3, max_missed=50)
+    res = run_loop(be, build_controller(rig, "p"), refs, rig=rig, clock=MonotonicClock())
+    assert res.status == "completed", res.status
+    assert res.timing["clock"] == "real"
+    assert res["x"][-1] == pytest.approx(refs[-1, 1], abs=5e-3)
+
+
+def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
+    server: Server, tmp_path
+) -> None:  # type: ignore[no-untyped-def]
+    rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
+    refs = step_refs(rig, 5000, 100)
+    be = UdpBackend("127.0.0.1", server.port, rig, timeout=0.5e-3)
+    killed: dict[str, float] = {}
+
+    def kill(k: int) -> None:
+        if k == 500:
+            os.kill(server.proc.pid, signal.SIGKILL)
+            server.proc.wait(timeout=5)
+            killed["t"] = time.perf_counter()
+
+    log = ChunkedLog(tmp_path / "log.csv", LOOP_CHANNELS, chunk=100)
+    try:
+        res = run_loop(
+            be,
+            build_controller(rig, "p"),
+            refs,
+            rig=rig,
+            clock=MonotonicClock(),
+            log=log,
+            on_sample=kill,
+        )
+        stopped = time.perf_counter() - killed["t"]
+    finally:
+        log.close()
+    assert res.status.startswith("rig fault"), res.status
+    assert stopped < 0.05, f"loop took {stopped * 1e3:.1f} ms to stop"
+    c = be.calibration.centre_counts
+    assert be.command_counts == (c, c)
+    assert any(e["event"].startswith("safe_state") for e in be.events)
+    back = read_log_csv(tmp_path / "log.csv")
+    assert 500 <= len(back) <= len(res)
+    np.testing.assert_array_equal(back.data, res.data[: len(back)])
+
+
+def test_lossy_link_is_counted_and_the_loop_stays_stable() -> None:
+    """5 % loss each way plus corruption, duplication and reordering, through a proxy."""
+    srv = Server("--seed", "3", "--watchdog-ms", "200")  # loose: the test machine is shared
+    proxy = UdpFaultProxy(
+        ("127.0.0.1", srv.port), loss=0.05, corrupt=0.02, duplicate=0.02, reorder=0.02, seed=11
+    ).start()
+    try:
+        rig = Rig().with_overrides(safety=NO_LIMIT)
+        plant = make_plant(rig, "rig")
+        ctrl = build_controller(rig, "proposed")
+        refs = step_refs(rig, 3000, 300)
+        ref = simulate(plant, ctrl, refs, seed=3)
+        be = UdpBackend(*proxy.address, rig, timeout=5e-3, max_missed=10)
+        res = run_loop(be, ctrl, refs, rig=rig, clock=FakeClock())
+    finally:
+        proxy.stop()
+        srv.stop()
+    assert res.status == "completed", res.status
+    cnt = res.backend["counters"]
+    pc = proxy.counts
+    assert pc["up_loss"] > 50 and pc["down_loss"] > 50
+    assert cnt["missed"] > 50  # held readings
+    assert cnt["malformed"] > 0 and cnt["server_malformed"] > 0  # corrupted frames, both ways
+    assert cnt["server_duplicate"] + cnt["server_stale"] > 0  # duplicated / reordered commands
+    assert cnt["stale"] > 0  # duplicated / reordered states
+    # Stable and tracking: the errors after the steps stay close to the clean run's.
+    e_ref = errors_after(ref, 1500)
+    e_lossy = errors_after(res, 1500)
+    assert e_lossy[0] < 3.0 * e_ref[0] + 2.0
+    assert e_lossy[1] < 3.0 * e_ref[1] + 2e-4
+    assert np.all(np.isfinite(res.data[:, :9]))
