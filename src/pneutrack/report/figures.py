@@ -1,0 +1,281 @@
+"""Figures of the reproduction (matplotlib, Agg, no pyplot).
+
+Every function builds a :class:`matplotlib.figure.Figure` from data objects
+(:class:`~pneutrack.sim.SimResult`, :class:`~pneutrack.metrics.FrequencyResponse`) and
+nothing else; :func:`render` turns a figure into PNG and SVG bytes and :func:`save` writes
+them atomically. No pyplot: no global figure registry, no GUI backend, safe in worker
+processes. Units at the edges: forces in N, positions and position errors in mm.
+
+Styles are fixed per controller so that every figure and the report agree:
+references solid black, responses dashed in the controller's colour (as in the paper's
+Figs. 7-10: "solid lines are reference inputs and dash lines are experimental results").
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pneutrack.metrics import FrequencyResponse, window_mask
+from pneutrack.results import atomic_write_bytes
+from pneutrack.sim import SimResult
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "COLORS",
+    "LABELS",
+    "run_figure",
+    "overlay_figure",
+    "controller_figure",
+    "decoupling_figure",
+    "render",
+    "save",
+]
+
+COLORS = {"p": "#d95f02", "noninteracting": "#7570b3", "proposed": "#1b9e77"}
+"""Colour of each controller (colour-blind safe, Dark2)."""
+
+LABELS = {
+    "p": "P (Fig. 6)",
+    "noninteracting": "non-interacting (Eq. 18)",
+    "proposed": "proposed (Eq. 27)",
+}
+"""Legend label of each controller."""
+
+REF_COLOR = "#222222"
+_DPI = 100
+_OFF_DIAGONAL_FLOOR = 1e-12
+
+
+def _figure(width: float, height: float, top: float = 0.9, bottom: float = 0.08) -> Figure:
+    """A figure with fixed margins (a layout engine would double the rendering time)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=_DPI)
+    fig.subplots_adjust(left=0.085, right=0.985, top=top, bottom=bottom, wspace=0.25, hspace=0.32)
+    return fig
+
+
+def _style(ax: Axes, ylabel: str, title: str | None = None, xlabel: str | None = None) -> None:
+    ax.grid(True, color="#dddddd", linewidth=0.6)
+    ax.set_axisbelow(True)
+    ax.set_ylabel(ylabel)
+    if xlabel:
+        ax.set_xlabel(xlabel)
+    if title:
+        ax.set_title(title, fontsize=10, loc="left")
+    for side in ("top", "right"):
+        ax.spines[side].set_visible(False)
+
+
+def _color(name: str) -> str:
+    return COLORS.get(name, "#1f77b4")
+
+
+def _shade(ax: Axes, windows: Sequence[Sequence[float]]) -> None:
+    for a, b in windows:
+        ax.axvspan(a, b, color="#f0f0f0", zorder=0, linewidth=0)
+
+
+def run_figure(
+    result: SimResult,
+    *,
+    title: str,
+    controller: str,
+    steady: Sequence[Sequence[float]] = (),
+) -> Figure:
+    """One run like the paper's Figs. 7-10: F and x on top, e_f and e_x below.
+
+    References solid, responses dashed; steady-state windows shaded.
+    """
+    t = result.t
+    e_f, e_x = result.errors()
+    fig = _figure(10.0, 6.2)
+    axs = fig.subplots(2, 2, sharex=True)
+    c = _color(controller)
+    ax = axs[0, 0]
+    ax.plot(t, result["F_ref"], color=REF_COLOR, lw=1.2, label="F_ref")
+    ax.plot(t, result["F"], color=c, lw=1.4, ls="--", label="F")
+    _style(ax, "force F [N]", "force")
+    ax.legend(loc="best", fontsize=8, frameon=False)
+    ax = axs[0, 1]
+    ax.plot(t, 1e3 * result["x_ref"], color=REF_COLOR, lw=1.2, label="x_ref")
+    ax.plot(t, 1e3 * result["x"], color=c, lw=1.4, ls="--", label="x")
+    _style(ax, "position x [mm]", "position")
+    ax.legend(loc="best", fontsize=8, frameon=False)
+    ax = axs[1, 0]
+    _shade(ax, steady)
+    ax.plot(t, e_f, color=c, lw=1.0)
+    _style(ax, "e_f = F_ref - F [N]", "force error", "time t [s]")
+    ax = axs[1, 1]
+    _shade(ax, steady)
+    ax.plot(t, 1e3 * e_x, color=c, lw=1.0)
+    _style(ax, "e_x = x_ref - x [mm]", "position error", "time t [s]")
+    fig.suptitle(f"{title} — {LABELS.get(controller, controller)}", fontsize=11)
+    return fig
+
+
+def overlay_figure(
+    results: Mapping[str, SimResult],
+    *,
+    title: str,
+    steady: Sequence[Sequence[float]] = (),
+) -> Figure:
+    """Every controller on one scenario: outputs, errors, and errors in the steady windows.
+
+    Row 3 zooms on the steady-state windows (shaded in row 2), where slow vibrations and
+    steady-state offsets are otherwise invisible beside the step transients.
+    """
+    rows = 3 if steady else 2
+    fig = _figure(
+        10.0, 3.0 * rows + 0.6, top=0.91 if steady else 0.87, bottom=0.06 if steady else 0.08
+    )
+    axs = fig.subplots(rows, 2, squeeze=False)
+    first = next(iter(results.values()))
+    t0 = first.t
+    axs[0, 0].plot(t0, first["F_ref"], color=REF_COLOR, lw=1.2, label="reference")
+    axs[0, 1].plot(t0, 1e3 * first["x_ref"], color=REF_COLOR, lw=1.2, label="reference")
+    for name, r in results.items():
+        c = _color(name)
+        lab = LABELS.get(name, name)
+        e_f, e_x = r.errors()
+        axs[0, 0].plot(r.t, r["F"], color=c, lw=1.3, ls="--", label=lab)
+        axs[0, 1].plot(r.t, 1e3 * r["x"], color=c, lw=1.3, ls="--", label=lab)
+        axs[1, 0].plot(r.t, e_f, color=c, lw=0.9, label=lab)
+        axs[1, 1].plot(r.t, 1e3 * e_x, color=c, lw=0.9, label=lab)
+        if steady:
+            m = window_mask(r.t, [tuple(w) for w in steady])  # type: ignore[misc]
+            tt = np.where(m, r.t, np.nan)
+            axs[2, 0].plot(tt, np.where(m, e_f, np.nan), color=c, lw=0.9)
+            axs[2, 1].plot(tt, np.where(m, 1e3 * e_x, np.nan), color=c, lw=0.9)
+    for j in range(2):
+        _shade(axs[1, j], steady)
+    _style(axs[0, 0], "force F [N]", "force: reference solid, responses dashed")
+    _style(axs[0, 1], "position x [mm]", "position: reference solid, responses dashed")
+    _style(axs[1, 0], "e_f [N]", "force error")
+    _style(axs[1, 1], "e_x [mm]", "position error")
+    if steady:
+        _style(axs[2, 0], "e_f [N]", "force error, steady-state windows", "time t [s]")
+        _style(axs[2, 1], "e_x [mm]", "position error, steady-state windows", "time t [s]")
+    else:
+        axs[1, 0].set_xlabel("time t [s]")
+        axs[1, 1].set_xlabel("time t [s]")
+    handles, labels = axs[0, 1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=9, frameon=False,
+               bbox_to_anchor=(0.5, 0.975))  # fmt: skip
+    fig.suptitle(title, fontsize=12, y=0.995)
+    return fig
+
+
+def _mag_plot(ax: Axes, w: np.ndarray, h: np.ndarray, **kw: Any) -> None:
+    ax.loglog(w, np.maximum(np.abs(h), _OFF_DIAGONAL_FLOOR), **kw)
+
+
+def controller_figure(responses: Sequence[FrequencyResponse]) -> Figure:
+    """|u/y| of each controller's feedback part (the four entries of -C_y(jw))."""
+    fig = _figure(10.0, 6.4)
+    axs = fig.subplots(2, 2, sharex=True)
+    units = (("V/N", "V/m"), ("V/N", "V/m"))
+    outs, ins = ("u_a", "u_b"), ("F", "x")
+    for fr in responses:
+        c = _color(fr.controller)
+        for i in range(2):
+            for j in range(2):
+                _mag_plot(
+                    axs[i, j], fr.omega, -fr.C[:, i, 2 + j], color=c, lw=1.4,
+                    label=LABELS.get(fr.controller, fr.controller),
+                )  # fmt: skip
+    for i in range(2):
+        for j in range(2):
+            _style(axs[i, j], f"|{outs[i]} / {ins[j]}| [{units[i][j]}]", f"{outs[i]} from {ins[j]}")
+            if i == 1:
+                axs[i, j].set_xlabel("angular frequency ω [rad/s]")
+    axs[0, 0].legend(loc="best", fontsize=8, frameon=False)
+    fig.suptitle("Controllers' feedback frequency responses (continuous realizations)", fontsize=11)
+    return fig
+
+
+def decoupling_figure(
+    responses: Sequence[FrequencyResponse],
+    *,
+    H_YR: np.ndarray | None = None,
+    Hm: np.ndarray | None = None,
+) -> Figure:
+    """|Y/R| of each controller closed with H(s) (Eq. 11): tracking and interaction.
+
+    Parameters
+    ----------
+    responses : sequence of FrequencyResponse
+    H_YR, Hm : ndarray (k, 2), optional
+        Diagonals of the reference model (Eq. 31) and the internal model (Eq. 28) at the
+        same frequencies, drawn as thin black lines.
+    """
+    fig = _figure(10.0, 6.6)
+    axs = fig.subplots(2, 2, sharex=True)
+    w = responses[0].omega
+    scale = ((1.0, 1e-3), (1e3, 1.0))  # to |F/F_ref|, |F/x_ref| N/mm; |x/F_ref| mm/N, |x/x_ref|
+    for fr in responses:
+        c = _color(fr.controller)
+        lab = LABELS.get(fr.controller, fr.controller)
+        for i in range(2):
+            for j in range(2):
+                _mag_plot(
+                    axs[i, j], fr.omega, scale[i][j] * fr.T[:, i, j], color=c, lw=1.5, label=lab
+                )
+    for k, (ref, ls, lab) in enumerate(((H_YR, "--", "H_YR (Eq. 31)"), (Hm, ":", "Hm (Eq. 28)"))):
+        if ref is None:
+            continue
+        for i in range(2):
+            _mag_plot(
+                axs[i, i], w, ref[:, i], color="black", lw=1.0, ls=ls, label=lab, zorder=5 + k
+            )
+    titles = (
+        ("|F / F_ref| [-]", "|F / x_ref| [N/mm]"),
+        ("|x / F_ref| [mm/N]", "|x / x_ref| [-]"),
+    )
+    names = (
+        ("force tracking", "interaction: F from x_ref"),
+        ("interaction: x from F_ref", "position tracking"),
+    )
+    for i in range(2):
+        axs[i, i].set_ylim(1e-4, 5.0)
+    for i in range(2):
+        for j in range(2):
+            _style(axs[i, j], titles[i][j], names[i][j])
+            if i == 1:
+                axs[i, j].set_xlabel("angular frequency ω [rad/s]")
+    for i, j in ((0, 1), (1, 0)):
+        axs[i, j].axhline(_OFF_DIAGONAL_FLOOR * 1.5, color="#999999", lw=0.6)
+        axs[i, j].text(
+            w[0], _OFF_DIAGONAL_FLOOR * 3, "floor 1e-12: exact decoupling (round-off)",
+            fontsize=7, color="#666666",
+        )  # fmt: skip
+    axs[0, 0].legend(loc="lower left", fontsize=8, frameon=False)
+    fig.suptitle(
+        "Closed loops with the linear model H(s) of Eq. (11): tracking and decoupling", fontsize=11
+    )
+    return fig
+
+
+def render(fig: Figure) -> dict[str, bytes]:
+    """PNG and SVG bytes of ``fig``: ``{"png": ..., "svg": ...}``."""
+    out: dict[str, bytes] = {}
+    for fmt in ("png", "svg"):
+        buf = io.BytesIO()
+        fig.savefig(buf, format=fmt, dpi=_DPI, metadata={"Date": None} if fmt == "svg" else None)
+        out[fmt] = buf.getvalue()
+    return out
+
+
+def save(fig: Figure, stem: str | Path) -> dict[str, Path]:
+    """Render ``fig`` and write ``stem.png`` and ``stem.svg`` atomically."""
+    data = render(fig)
+    stem = Path(stem)
+    return {fmt: atomic_write_bytes(stem.with_suffix(f".{fmt}"), b) for fmt, b in data.items()}

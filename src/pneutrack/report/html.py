@@ -1,0 +1,204 @@
+"""Self-contained HTML report of a reproduction.
+
+One file: inline CSS, figures embedded as ``data:image/png;base64`` URIs, no external
+resource of any kind (a Content-Security-Policy meta tag forbids every fetch but data:
+images), readable offline and on a phone (viewport meta, fluid images, scrolling tables).
+A small inline script marks each figure ``data-loaded="1"`` once it has decoded with a
+non-zero natural width, and sets ``data-images-ok`` / ``data-images-total`` on ``<body>``,
+so a headless browser can check that every figure is displayed.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from pneutrack.report.markdown import (
+    HEADER,
+    INTERACTION_HEADER,
+    VERDICT_MARK,
+    interaction_rows,
+    metrics_rows,
+)
+from pneutrack.results import atomic_write_text
+
+__all__ = ["render_html", "write_html"]
+
+# fmt: off
+_CSS = """
+:root { --fg:#1d1d1f; --muted:#5f6368; --line:#e3e3e3; --ok:#1b7f4b; --bad:#b3261e; --part:#a86b00; }
+* { box-sizing: border-box; }
+body { font: 16px/1.5 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: var(--fg);
+       margin: 0 auto; max-width: 1100px; padding: 0 16px 48px; }
+h1 { font-size: 1.6rem; margin: 24px 0 8px; } h2 { font-size: 1.25rem; margin-top: 36px;
+     border-bottom: 1px solid var(--line); padding-bottom: 4px; } h3 { font-size: 1.05rem; }
+p, li { max-width: 75ch; } .muted { color: var(--muted); font-size: .92rem; }
+figure { margin: 16px 0; } figure img { display: block; width: 100%; height: auto;
+     border: 1px solid var(--line); border-radius: 6px; background: #fff; }
+figcaption { color: var(--muted); font-size: .9rem; margin-top: 4px; }
+.scroll { overflow-x: auto; -webkit-overflow-scrolling: touch; }
+table { border-collapse: collapse; font-size: .85rem; white-space: nowrap; }
+th, td { border-bottom: 1px solid var(--line); padding: 4px 8px; text-align: right; }
+th { background: #f6f6f6; position: sticky; top: 0; } td:nth-child(-n+2), th:nth-child(-n+2) { text-align: left; }
+.claim { border: 1px solid var(--line); border-left: 6px solid var(--muted); border-radius: 6px;
+         padding: 8px 14px; margin: 14px 0; }
+.claim.agrees { border-left-color: var(--ok); } .claim.disagrees { border-left-color: var(--bad); }
+.claim.partly { border-left-color: var(--part); }
+.verdict { font-weight: 600; } .agrees .verdict { color: var(--ok); } .disagrees .verdict { color: var(--bad); }
+.partly .verdict { color: var(--part); }
+details { margin: 10px 0; } summary { cursor: pointer; font-weight: 600; }
+@media (max-width: 600px) { body { font-size: 15px; padding: 0 10px 32px; } h1 { font-size: 1.3rem; } }
+"""  # noqa: E501
+# fmt: on
+
+_SCRIPT = """
+(function () {
+  function mark() {
+    var imgs = document.querySelectorAll('img'); var ok = 0;
+    for (var i = 0; i < imgs.length; i++) {
+      var good = imgs[i].complete && imgs[i].naturalWidth > 0;
+      imgs[i].setAttribute('data-loaded', good ? '1' : '0'); if (good) ok++;
+    }
+    document.body.setAttribute('data-images-ok', String(ok));
+    document.body.setAttribute('data-images-total', String(imgs.length));
+  }
+  if (document.readyState === 'complete') mark(); else window.addEventListener('load', mark);
+})();
+"""
+
+_CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'"
+
+
+def _e(s: Any) -> str:
+    return html.escape(str(s), quote=True)
+
+
+def _img(path: Path, alt: str, caption: str = "") -> str:
+    if not path.exists():
+        return f'<p class="muted">[figure {_e(path.name)} missing]</p>'
+    data = base64.b64encode(path.read_bytes()).decode("ascii")
+    cap = f"<figcaption>{_e(caption)}</figcaption>" if caption else ""
+    src = f"data:image/png;base64,{data}"
+    return f'<figure><img alt="{_e(alt)}" loading="eager" src="{src}">{cap}</figure>'
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    head = "".join(f"<th>{_e(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in r) + "</tr>" for r in rows)
+    table = f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    return f'<div class="scroll">{table}</div>'
+
+
+def _claims(claims: Sequence[dict[str, Any]]) -> str:
+    out = []
+    for c in claims:
+        cls = c["verdict"].replace(" ", "-")
+        vals = "".join(f"<li>{_e(k)}: {_e(v)}</li>" for k, v in c["values"])
+        expl = f"<p><b>Why:</b> {_e(c['explanation'])}</p>" if c["explanation"] else ""
+        out.append(
+            f'<div class="claim {cls}" id="claim-{_e(c["id"])}"><p><span class="verdict">'
+            f"{_e(VERDICT_MARK.get(c['verdict'], c['verdict']))}</span> — {_e(c['claim'])}</p>"
+            f'<p class="muted">Measured as: {_e(c["measure"])}.</p><ul>{vals}</ul>{expl}</div>'
+        )
+    return "\n".join(out)
+
+
+def render_html(summary: dict[str, Any], out: str | Path) -> str:
+    """The report as one HTML string; figures are read from the tree under ``out``."""
+    out = Path(out)
+    runs = summary["runs"]
+    plant = runs[0]["plant"] if runs else "?"
+    counts: dict[str, int] = {}
+    for c in summary["claims"]:
+        counts[c["verdict"]] = counts.get(c["verdict"], 0) + 1
+    tally = ", ".join(f"{n} {v}" for v, n in counts.items())
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">',
+        "<title>pneutrack: reproduction of Figs. 7–10</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>Simultaneous position and force tracking: reproduction of Figs. 7–10</h1>",
+        f'<p class="muted">Plant <b>{_e(plant)}</b>. Errors e = reference − true output, in mm '
+        "and N. Steady statistics over each scenario's steady-state windows (shaded in the "
+        "figures); settling within a 2 % band of the step height. Claims: "
+        f"{_e(tally)}.</p>",
+        '<h2 id="claims">The paper\'s claims against the simulation</h2>',
+        '<p class="muted">Each verdict is computed from the metrics below with the thresholds '
+        "documented in <code>pneutrack.report.claims</code>; where the simulation disagrees, "
+        "the explanation is assembled from further measurements.</p>",
+        _claims(summary["claims"]),
+        '<h2 id="metrics">Metrics per scenario and controller</h2>',
+        _table(HEADER, metrics_rows(summary)),
+    ]
+    if summary["interaction"]:
+        parts += [
+            '<h2 id="interaction">Interaction</h2>',
+            '<p class="muted">The paper\'s steps change both references at once; the '
+            "interaction is measured on fig7a's force step alone and its position step alone: "
+            "the largest error of the channel whose reference is held.</p>",
+            _table(INTERACTION_HEADER, interaction_rows(summary)),
+        ]
+    inv = summary["transient_invariance"]
+    if inv:
+        parts += [
+            '<h2 id="invariance">Transient invariance</h2>',
+            _table(
+                ("controller", "compared", "force [% of step]", "position [% of step]"),
+                [
+                    [
+                        c, ", ".join(d["scenarios"]),
+                        "–" if d["F"] is None else f"{100 * d['F']:.2f}",
+                        "–" if d["x"] is None else f"{100 * d['x']:.2f}",
+                    ]
+                    for c, d in inv.items()
+                ],
+            ),
+        ]  # fmt: skip
+    parts.append('<h2 id="figures">Scenarios</h2>')
+    seen: list[dict[str, Any]] = []
+    for m in runs:
+        if m["scenario"] not in [s["scenario"] for s in seen]:
+            seen.append(m)
+    for m in seen:
+        name = m["scenario"]
+        fig = m.get("paper_figure") or m.get("group", "")
+        parts.append(f'<h3 id="sc-{_e(name)}">{_e(name)} <span class="muted">{_e(fig)}</span></h3>')
+        parts.append(
+            _img(out / name / "overlay.png", f"{name}: every controller",
+                 "References solid, responses dashed; bottom row: errors in the steady-state "
+                 "windows.")
+        )  # fmt: skip
+        per = [r for r in runs if r["scenario"] == name]
+        inner = "".join(
+            _img(
+                out / name / r["controller"] / "figure.png",
+                f"{name} {r['controller']}",
+                f"{name} — {r['controller']}",
+            )
+            for r in per
+        )
+        parts.append(
+            f"<details><summary>Per-controller figures ({len(per)})</summary>{inner}</details>"
+        )
+    parts += [
+        '<h2 id="design">Controllers and decoupling with the linear model</h2>',
+        _img(out / "figures" / "decoupling.png", "closed loops with H(s)",
+             "|Y/R| of each controller closed with H(s) of Eq. (11); off-diagonal: interaction."),
+        _img(out / "figures" / "controllers.png", "controller frequency responses",
+             "Feedback part of each controller, |u / y|."),
+        '<p class="muted">Generated by <code>pneutrack reproduce</code>; rebuild with '
+        "<code>pneutrack report DIR</code>.</p>",
+        f"<script>{_SCRIPT}</script>",
+        "</body></html>",
+    ]  # fmt: skip
+    return "\n".join(parts) + "\n"
+
+
+def write_html(path: str | Path, summary: dict[str, Any], out: str | Path) -> Path:
+    """Write :func:`render_html` atomically."""
+    return atomic_write_text(path, render_html(summary, out))

@@ -1,0 +1,185 @@
+"""Markdown summary and plain-text tables of a reproduction (mm and N at the edges).
+
+Reads the summary dict of :func:`pneutrack.reproduce.summarize`; no plotting.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from pneutrack.results import atomic_write_text
+
+__all__ = ["metrics_rows", "text_table", "markdown", "write_markdown", "VERDICT_MARK"]
+
+VERDICT_MARK = {
+    "agrees": "✔ agrees",
+    "partly": "◐ partly",
+    "disagrees": "✘ disagrees",
+    "not assessed": "– not assessed",
+}
+
+HEADER = (
+    "scenario", "controller", "RMS e_x [mm]", "max|e_x| [mm]", "RMS e_f [N]", "max|e_f| [N]",
+    "steady mean e_x [mm]", "steady std e_x [mm]", "steady mean e_f [N]", "steady std e_f [N]",
+    "overshoot F/x [%]", "settling F/x [s]", "saturated u_a/u_b [%]",
+)  # fmt: skip
+
+
+def _f(v: float | None, scale: float = 1.0, digits: int = 3) -> str:
+    return "–" if v is None else f"{scale * v:.{digits}f}"
+
+
+def _step_pair(steps: Sequence[dict[str, Any]], key: str, scale: float, digits: int) -> str:
+    out = []
+    for ch in ("F", "x"):
+        vals = [s[key] for s in steps if s["channel"] == ch]
+        if not vals:
+            out.append("–")
+        elif any(v is None for v in vals):
+            out.append("n.s." if key == "settling_time" else "–")
+        else:
+            out.append(f"{scale * max(vals):.{digits}f}")
+    return " / ".join(out)
+
+
+def metrics_rows(summary: dict[str, Any], groups: Sequence[str] = ("paper",)) -> list[list[str]]:
+    """One row per run of the given groups, columns :data:`HEADER` (mm and N)."""
+    rows = []
+    for m in summary["runs"]:
+        if m.get("group", "paper") not in groups:
+            continue
+        w, s = m["whole"], m["steady"]
+        sat = m["saturation"]
+        name = m["scenario"] + ("" if m.get("status", "ok") == "ok" else " (diverged)")
+        rows.append(
+            [
+                name,
+                m["controller"],
+                _f(w["e_x"]["rms"], 1e3),
+                _f(w["e_x"]["max_abs"], 1e3, 2),
+                _f(w["e_f"]["rms"], 1.0, 2),
+                _f(w["e_f"]["max_abs"], 1.0, 1),
+                _f(s["e_x"]["mean"], 1e3),
+                _f(s["e_x"]["std"], 1e3),
+                _f(s["e_f"]["mean"], 1.0, 3),
+                _f(s["e_f"]["std"], 1.0, 3),
+                _step_pair(m["steps"], "overshoot_pct", 1.0, 0),
+                _step_pair(m["steps"], "settling_time", 1.0, 3),
+                f"{100 * sat['u_a']:.1f} / {100 * sat['u_b']:.1f}",
+            ]
+        )
+    return rows
+
+
+def text_table(summary: dict[str, Any], groups: Sequence[str] = ("paper",)) -> str:
+    """Fixed-width text table of :func:`metrics_rows` for a terminal."""
+    rows = [list(HEADER)] + metrics_rows(summary, groups)
+    widths = [max(len(r[i]) for r in rows) for i in range(len(HEADER))]
+    lines = []
+    for k, r in enumerate(rows):
+        lines.append(
+            "  ".join(c.rjust(widths[i]) if i > 1 else c.ljust(widths[i]) for i, c in enumerate(r))
+        )
+        if k == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def interaction_rows(summary: dict[str, Any]) -> list[list[str]]:
+    rows = []
+    for c, i in summary["interaction"].items():
+        rows.append(
+            [
+                c,
+                f"{1e3 * i['x_from_F']['max_abs']:.3f}",
+                f"{100 * i['x_from_F']['relative']:.2f}",
+                f"{i['F_from_x']['max_abs']:.2f}",
+                f"{100 * i['F_from_x']['relative']:.2f}",
+            ]
+        )
+    return rows
+
+
+INTERACTION_HEADER = (
+    "controller", "max|e_x| from the F step [mm]", "% of the x step",
+    "max|e_f| from the x step [N]", "% of the F step",
+)  # fmt: skip
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    """The Markdown summary (tables, claims with verdicts, figure list)."""
+    runs = summary["runs"]
+    plant = runs[0]["plant"] if runs else "?"
+    lines = [
+        "# pneutrack reproduction of the paper's Section 5 (Figs. 7–10)",
+        "",
+        f"Plant: **{plant}**. Errors e = reference − true output. Steady statistics over each "
+        "scenario's steady-state windows; settling within a 2 % band of the step height "
+        "(n.s.: not settled by the end of the window). Units: mm and N.",
+        "",
+        "## Metrics per scenario and controller",
+        "",
+        _md_table(HEADER, metrics_rows(summary)),
+        "",
+    ]
+    if summary["interaction"]:
+        lines += [
+            "## Interaction (single-channel step runs derived from fig7a)",
+            "",
+            _md_table(INTERACTION_HEADER, interaction_rows(summary)),
+            "",
+        ]
+    if summary["transient_invariance"]:
+        lines += ["## Transient invariance", "", _md_table(
+            ("controller", "compared", "force [% of step]", "position [% of step]"),
+            [
+                [c, ", ".join(d["scenarios"]), _f(d["F"], 100, 2), _f(d["x"], 100, 2)]
+                for c, d in summary["transient_invariance"].items()
+            ],
+        ), ""]  # fmt: skip
+    diag = [m for m in runs if m.get("group") != "paper"]
+    if diag:
+        lines += [
+            "## Interaction and diagnostic runs",
+            "",
+            _md_table(HEADER, metrics_rows(summary, ("interaction", "diagnostic"))),
+            "",
+        ]
+    lines += ["## The paper's claims", ""]
+    for c in summary["claims"]:
+        lines.append(f"### {VERDICT_MARK.get(c['verdict'], c['verdict'])}: {c['claim']}")
+        lines.append("")
+        lines.append(f"*Measured as:* {c['measure']}.")
+        lines.append("")
+        for label, val in c["values"]:
+            lines.append(f"- {label}: {val}")
+        if c["explanation"]:
+            lines += ["", f"*Why:* {c['explanation']}"]
+        lines.append("")
+    lines += ["## Figures", ""]
+    seen = []
+    for m in runs:
+        if m["scenario"] not in seen:
+            seen.append(m["scenario"])
+            lines.append(f"- [{m['scenario']} overlay]({m['scenario']}/overlay.png)")
+    lines += [
+        "- [controllers' frequency responses](figures/controllers.png)",
+        "- [closed loops with H(s): decoupling](figures/decoupling.png)",
+        "",
+        "Per-run figures, logs and metrics: `<scenario>/<controller>/`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_markdown(path: str | Path, summary: dict[str, Any]) -> Path:
+    """Write :func:`markdown` atomically."""
+    return atomic_write_text(path, markdown(summary))
