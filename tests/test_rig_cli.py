@@ -1,0 +1,179 @@
+"""``pneutrack run`` and ``pneutrack rig-server`` from the command line (subprocesses, bounded)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pneutrack import cli
+from pneutrack.results import read_json, read_log_csv
+from pneutrack.rig.loop import LOOP_CHANNELS
+from pneutrack.sim import CHANNELS
+
+pytest.importorskip("pneutrack.scenarios")
+
+
+def cmd(name: str, *args: str) -> list[str]:
+    """`python -m pneutrack NAME` (or the command module while the CLI lacks it)."""
+    if name.replace("-", "_") in cli.COMMANDS:
+        return [sys.executable, "-m", "pneutrack", name, *args]
+    return [sys.executable, "-m", f"pneutrack.commands.{name.replace('-', '_')}", *args]
+
+
+def test_help_exits_zero() -> None:
+    for name in ("run", "rig-server"):
+        p = subprocess.run(cmd(name, "--help"), capture_output=True, text=True, timeout=60)
+        assert p.returncode == 0 and "usage" in p.stdout
+
+
+def test_run_fast_writes_a_run_directory_report_can_read(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    p = subprocess.run(
+        cmd(
+            "run",
+            "--scenario",
+            "fig8a",
+            "--controller",
+            "p",
+            "--fast",
+            "--duration",
+            "1.5",
+            "--out",
+            str(out),
+        ),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 0, p.stderr
+    for f in ("rig.toml", "scenario.toml", "controller.json", "log.csv", "manifest.json"):
+        assert (out / f).is_file(), f
+    log = read_log_csv(out / "log.csv")
+    assert log.channels == LOOP_CHANNELS and log.channels[: len(CHANNELS)] == CHANNELS
+    assert len(log) == 1500
+    man = read_json(out / "manifest.json")
+    assert man["status"] == "completed" and man["ended"] == "completed"
+    assert man["samples"] == 1500 and man["backend"]["name"] == "sim"
+    assert set(man["timing"]["lateness_us"]) == {"median", "p99", "max"}
+    assert "missed_deadlines" in man["timing"] and "overruns" in man["timing"]
+    assert man["interlocks"]["trips"] == [] and "config" in man["interlocks"]
+
+
+def test_run_trip_exits_2_with_the_interlock_in_the_manifest(tmp_path: Path) -> None:
+    rigfile = tmp_path / "rig.toml"
+    # Above the 500 N reference (the scenario check passes), below the proposed
+    # controller's overshoot (NOTES.md, trap 4): the force limit must trip.
+    rigfile.write_text("[safety]\nF_limit = 560.0\n")
+    out = tmp_path / "run"
+    p = subprocess.run(
+        cmd(
+            "run",
+            "--scenario",
+            "fig8a",
+            "--controller",
+            "proposed",
+            "--fast",
+            "--rig",
+            str(rigfile),
+            "--duration",
+            "3",
+            "--out",
+            str(out),
+        ),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert p.returncode == 2
+    assert "force_limit" in p.stderr.strip().splitlines()[-1]
+    man = read_json(out / "manifest.json")
+    assert man["status"] == "tripped: force_limit"
+    assert man["interlocks"]["trips"][0]["values"]["F_limit"] == 560.0
+    assert len(read_log_csv(out / "log.csv")) == man["samples"]
+
+
+def test_ctrl_c_leaves_valves_centred_and_log_readable(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        cmd("run", "--scenario", "fig8a", "--duration", "30", "--out", str(out)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        end = time.monotonic() + 60
+        while time.monotonic() < end:  # wait (bounded) until samples reach the disk
+            log = out / "log.csv"
+            if log.exists() and log.read_text().count("\n") > 300:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("no log rows within 60 s")
+        assert read_json(out / "manifest.json")["status"] == "running"
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    man = read_json(out / "manifest.json")
+    assert man["status"] == "interrupted"
+    assert man["backend"]["final_command_counts"] == [2048, 2048]
+    assert any(
+        e["event"] == "safe_state" and e["why"] == "interrupted" for e in man["backend"]["events"]
+    )
+    log = read_log_csv(out / "log.csv")
+    assert 300 <= len(log) == man["samples"]
+    json.dumps(man)
+
+
+def test_run_against_rig_server_process(tmp_path: Path) -> None:
+    srv = subprocess.Popen(
+        cmd("rig-server", "--port", "0"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        assert srv.stdout is not None
+        url = srv.stdout.readline().strip().rsplit(" ", 1)[1]
+        out = tmp_path / "run"
+        p = subprocess.run(
+            cmd("run", "--backend", url + "?timeout=0.2", "--scenario", "fig8a", "--fast",
+                "--duration", "1", "--out", str(out)),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )  # fmt: skip
+        assert p.returncode == 0, p.stderr
+        man = read_json(out / "manifest.json")
+        assert (
+            man["backend"]["name"] == "udp" and man["backend"]["counters"]["server_applied"] >= 999
+        )
+    finally:
+        srv.send_signal(signal.SIGINT)
+        srv.communicate(timeout=10)
+    assert srv.returncode == 0
+
+
+def test_bad_backend_is_one_line_exit_2(tmp_path: Path) -> None:
+    p = subprocess.run(
+        cmd(
+            "run",
+            "--backend",
+            "tcp://x",
+            "--scenario",
+            "fig8a",
+            "--fast",
+            "--out",
+            str(tmp_path / "r"),
+        ),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "backend" in p.stderr
