@@ -1,0 +1,106 @@
+"""``pneutrack reproduce``: the paper's Figs. 7-10 on the virtual rig, with a report."""
+
+from __future__ import annotations
+
+import argparse
+
+from pneutrack.commands._common import (
+    add_design_overrides,
+    add_plant,
+    add_rig,
+    load_rig_args,
+    non_negative_int,
+    positive_float,
+)
+
+NAME = "reproduce"
+HELP = (
+    "run every scenario (Figs. 7-10) with the p, noninteracting and proposed controllers; "
+    "writes logs, metrics, figures, summary.md and a self-contained report.html"
+)
+
+
+def _names(text: str) -> list[str]:
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("give at least one name")
+    return names
+
+
+def _jobs(text: str) -> int:
+    v = non_negative_int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
+    return v
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--out", metavar="DIR", default="pneutrack-out",
+        help="output directory (default ./pneutrack-out; existing runs are overwritten)",
+    )  # fmt: skip
+    add_rig(p)
+    add_plant(p)
+    add_design_overrides(p)
+    p.add_argument(
+        "--seed", type=non_negative_int, default=0, help="sensor-noise seed, every run (default 0)"
+    )
+    p.add_argument(
+        "--jobs", type=_jobs, default=None, metavar="N",
+        help="worker processes (default min(2, CPUs))",
+    )  # fmt: skip
+    p.add_argument(
+        "--scenarios", type=_names, default=None, metavar="A,B,...",
+        help="comma-separated builtin names or TOML files (default fig7a ... fig10b)",
+    )  # fmt: skip
+    p.add_argument(
+        "--controllers", type=_names, default=None, metavar="A,B,...",
+        help="comma-separated controllers (default p,noninteracting,proposed)",
+    )  # fmt: skip
+    p.add_argument(
+        "--duration", type=positive_float, default=None, metavar="S",
+        help="override every scenario's duration [s] (quick looks; steady windows are clipped)",
+    )  # fmt: skip
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+    import time
+
+    from pneutrack.report.markdown import VERDICT_MARK, text_table
+    from pneutrack.reproduce import RunOutcome, default_jobs, reproduce
+
+    rig = load_rig_args(args)
+    jobs = args.jobs if args.jobs is not None else default_jobs()
+    t0 = time.perf_counter()
+
+    def progress(done: int, total: int, o: RunOutcome) -> None:
+        m = o.metrics
+        w = m["whole"]
+        status = "" if m["status"] == "ok" else f"  [{m['status']}]"
+        print(
+            f"[{done:{len(str(total))}d}/{total}] {o.spec.key:<34s} {o.seconds:5.2f} s  "
+            f"RMS e_x {1e3 * w['e_x']['rms']:7.3f} mm  e_f {w['e_f']['rms']:7.2f} N{status}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    print(
+        f"pneutrack reproduce: plant {args.plant!r}, {jobs} worker(s) -> {args.out}",
+        file=sys.stderr,
+    )
+    summary = reproduce(
+        args.out, rig, plant=args.plant, seed=args.seed, jobs=jobs, scenarios=args.scenarios,
+        controllers=args.controllers, duration=args.duration, command=args.argv, progress=progress,
+    )  # fmt: skip
+    wall = time.perf_counter() - t0
+    print(text_table(summary))
+    print()
+    for c in summary["claims"]:
+        print(f"{VERDICT_MARK.get(c['verdict'], c['verdict']):<16s} {c['claim']}")
+    print(
+        f"\n{len(summary['runs'])} runs in {wall:.1f} s -> {args.out}/report.html, "
+        f"{args.out}/summary.md, {args.out}/metrics.json",
+        file=sys.stderr,
+    )
+    return 0
