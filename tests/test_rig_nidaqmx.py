@@ -1,0 +1,160 @@
+"""The nidaqmx back-end against a stand-in for the nidaqmx task API (no hardware, no driver)."""
+
+from __future__ import annotations
+
+import math
+import types
+from typing import Any
+
+import numpy as np
+import pytest
+
+from pneutrack.design import build_controller
+from pneutrack.errors import ParameterError
+from pneutrack.params import Rig
+from pneutrack.rig import FakeClock, LifecycleState, run_loop
+from pneutrack.rig.nidaqmx import NidaqmxBackend, NidaqmxConfig, load_nidaqmx_config
+
+
+class FakeChannels:
+    def __init__(self, task: FakeTask, kind: str) -> None:
+        self.task, self.kind = task, kind
+
+    def add_ai_voltage_chan(self, physical_channel: str, **kw: Any) -> None:
+        assert self.kind == "ai"
+        self.task.channels.append((physical_channel, kw))
+
+    def add_ao_voltage_chan(self, physical_channel: str, **kw: Any) -> None:
+        assert self.kind == "ao"
+        self.task.channels.append((physical_channel, kw))
+
+
+class FakeTask:
+    """Records channels, starts, stops, writes; reads return ``module.volts``."""
+
+    def __init__(self, module: types.SimpleNamespace) -> None:
+        self.module = module
+        self.channels: list[tuple[str, dict[str, Any]]] = []
+        self.ai_channels = FakeChannels(self, "ai")
+        self.ao_channels = FakeChannels(self, "ao")
+        self.started = self.closed = False
+        self.writes: list[list[float]] = []
+        module.tasks.append(self)
+
+    def start(self) -> None:
+        self.started = True
+
+    def stop(self) -> None:
+        self.started = False
+
+    def close(self) -> None:
+        self.closed = True
+
+    def read(self, timeout: float = 10.0) -> list[float]:
+        self.module.n_reads += 1
+        return list(self.module.volts(self.module.n_reads - 1))
+
+    def write(self, data: list[float]) -> None:
+        self.writes.append(list(data))
+
+
+def fake_nidaqmx(volts: Any = None) -> types.SimpleNamespace:
+    mod = types.SimpleNamespace(tasks=[], n_reads=0)
+    mod.volts = volts or (lambda k: (0.0, 4.7666666))  # F = 0 N, x = 0.143 m
+    mod.Task = lambda: FakeTask(mod)
+    mod.constants = types.SimpleNamespace(
+        TerminalConfiguration=types.SimpleNamespace(RSE="RSE", DIFF="DIFF")
+    )
+    return mod
+
+
+def test_configure_creates_the_channels_with_the_calibrated_ranges() -> None:
+    rig = Rig()
+    mod = fake_nidaqmx()
+    be = NidaqmxBackend(rig, NidaqmxConfig(ai_terminal="DIFF"), module=mod)
+    with be:
+        ai, ao = mod.tasks
+        assert [c for c, _ in ai.channels] == ["Dev1/ai0", "Dev1/ai1"]
+        assert ai.channels[0][1] == {"min_val": -10.0, "max_val": 10.0, "terminal_config": "DIFF"}
+        assert [c for c, _ in ao.channels] == ["Dev1/ao0", "Dev1/ao1"]
+        assert ao.channels[0][1] == {"min_val": 0.0, "max_val": 10.0}
+        assert ai.started and ao.started
+        centre_v = be.calibration.da_volts(2048)
+        assert ao.writes[0] == [centre_v, centre_v]  # activate: safe state first
+    assert ai.closed and ao.closed and be.state is LifecycleState.FINALIZED
+    assert ao.writes[-1] == [centre_v, centre_v]  # deactivate: safe state
+
+
+def test_volts_to_counts_and_counts_to_volts() -> None:
+    rig = Rig()
+    mod = fake_nidaqmx(lambda k: (5.0, 2.5))
+    with NidaqmxBackend(rig, module=mod) as be:
+        cF, cx = be.read(0)
+        # F: -10..10 V over counts 0..4095: 5 V -> 0.75 * 4095 = 3071.25 -> 3071.
+        # x: 0..10 V: 2.5 V -> 1023.75 -> 1024.
+        assert (cF, cx) == (3071.0, 1024.0)
+        be.write((4095, 0))
+        assert mod.tasks[1].writes[-1] == [10.0, 0.0]
+        be.write((1000, 3000))
+        np.testing.assert_allclose(
+            mod.tasks[1].writes[-1], [1000 * 10 / 4095, 3000 * 10 / 4095], rtol=1e-15
+        )
+
+
+def test_out_of_range_clips_and_nan_stays_nan() -> None:
+    rig = Rig()
+    mod = fake_nidaqmx(lambda k: (12.0, math.nan))
+    with NidaqmxBackend(rig, module=mod) as be:
+        cF, cx = be.read(0)
+        assert cF == 4095.0 and math.isnan(cx)
+        assert be.counters()["non_finite_readings"] == 1
+
+
+@pytest.mark.parametrize(
+    "volts, interlock", [((0.0, math.nan), "sensor_nan"), ((0.0, -1.0), "sensor_range")]
+)
+def test_loop_trips_on_bad_inputs_and_centres(volts: tuple[float, float], interlock: str) -> None:
+    rig = Rig()
+    mod = fake_nidaqmx(lambda k: (0.0, 4.7666666) if k < 20 else volts)
+    be = NidaqmxBackend(rig, module=mod)
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (100, 1))
+    res = run_loop(be, build_controller(rig, "p"), refs, rig=rig, clock=FakeClock())
+    assert res.status == f"tripped: {interlock}"
+    assert res.trip is not None and res.trip.sample == 20
+    c = be.calibration.da_volts(2048)
+    assert mod.tasks[1].writes[-1] == [c, c]
+    assert res.backend["true_outputs"].startswith("measured")
+    assert np.all(np.isnan(res["P_a1"])) and np.array_equal(res["F"], res["F_meas"])
+
+
+def test_missing_module_is_a_parameter_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_nidaqmx(name: str, *a: Any, **kw: Any) -> Any:
+        if name == "nidaqmx":
+            raise ImportError("no module named nidaqmx")
+        return real_import(name, *a, **kw)
+
+    monkeypatch.setattr(builtins, "__import__", no_nidaqmx)
+    be = NidaqmxBackend(Rig())
+    with pytest.raises(Exception, match="nidaqmx package is not installed"):
+        be.configure()
+
+
+def test_config_file(tmp_path: Any) -> None:
+    p = tmp_path / "daq.toml"
+    p.write_text('[nidaqmx]\nai_force = "PXI1Slot2/ai3"\nposition_v_max = 5\n')
+    cfg = load_nidaqmx_config(p)
+    assert cfg.ai_force == "PXI1Slot2/ai3" and cfg.position_v_max == 5.0
+    p.write_text("[nidaqmx]\nspeed = 3\n")
+    with pytest.raises(ParameterError, match=r"unknown key \[nidaqmx\] speed"):
+        load_nidaqmx_config(p)
+    p.write_text("[other]\n")
+    with pytest.raises(ParameterError, match="unknown table"):
+        load_nidaqmx_config(p)
+    with pytest.raises(ParameterError, match="ai_terminal"):
+        NidaqmxConfig(ai_terminal="SINGLE")
+    with pytest.raises(ParameterError, match="must differ"):
+        NidaqmxConfig(force_v_min=1.0, force_v_max=1.0)
