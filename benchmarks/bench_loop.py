@@ -26,7 +26,7 @@ import numpy as np
 from pneutrack.design import build_controller
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
-from pneutrack.rig.clock import MonotonicClock
+from pneutrack.rig.clock import MonotonicClock, request_realtime_priority
 from pneutrack.rig.log import ChunkedLog
 from pneutrack.rig.loop import LOOP_CHANNELS, LoopResult, run_loop
 from pneutrack.rig.sim import SimBackend
@@ -50,7 +50,16 @@ def main() -> None:
     ap.add_argument("--controller", default="proposed")
     ap.add_argument("--no-log", action="store_true", help="run without the chunked log")
     ap.add_argument("--only", choices=("sim", "udp"), default=None)
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority for client and server (0: off)",
+    )
     args = ap.parse_args()
+    sched = (
+        request_realtime_priority(args.rt_priority) if args.rt_priority else "default scheduling"
+    )
 
     rig = Rig()
     n = int(round(args.seconds / rig.timing.Ts))
@@ -60,7 +69,7 @@ def main() -> None:
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"load {os.getloadavg()[0]:.2f}, Python {platform.python_version()}; "
         f"{args.controller} (order {ctrl.order}), {args.seconds:g} s at {1 / rig.timing.Ts:g} Hz, "
-        f"log {'off' if args.no_log else 'on'}"
+        f"log {'off' if args.no_log else 'on'}, {sched}"
     )
     with tempfile.TemporaryDirectory() as tmp:
         if args.only in (None, "sim"):
@@ -76,7 +85,8 @@ def main() -> None:
             _report("sim", r)
         if args.only in (None, "udp"):
             server = subprocess.Popen(
-                [sys.executable, "-m", "pneutrack.commands.rig_server", "--port", "0"],
+                [sys.executable, "-m", "pneutrack.commands.rig_server", "--port", "0"]
+                + (["--rt-priority", str(args.rt_priority)] if args.rt_priority else []),
                 stdout=subprocess.PIPE,
                 text=True,
             )

@@ -37,6 +37,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="samples per session (noise record length, default 600000 = 10 min at 1 kHz)",
     )
     p.add_argument(
+        "--rt-priority",
+        type=non_negative_int,
+        default=0,
+        metavar="N",
+        help="run under SCHED_FIFO priority N (1-99, Linux; default 0: normal scheduling)",
+    )
+    p.add_argument(
         "--no-truth", action="store_true", help="do not send the true outputs (as real hardware)"
     )
 
@@ -46,9 +53,18 @@ def run(args: argparse.Namespace) -> int:
     import signal
     import sys
 
+    from pneutrack.errors import ParameterError
     from pneutrack.params import load_rig
     from pneutrack.plant import make_plant
+    from pneutrack.rig.clock import request_realtime_priority
     from pneutrack.rig.udp import RigServer
+
+    if args.rt_priority:
+        if args.rt_priority > 99:
+            raise ParameterError(f"--rt-priority {args.rt_priority}: allowed 1..99")
+        print(
+            f"pneutrack rig-server: {request_realtime_priority(args.rt_priority)}", file=sys.stderr
+        )
 
     rig = load_rig(args.rig)
     plant = make_plant(rig, "rig")

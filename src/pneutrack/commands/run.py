@@ -81,6 +81,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--nidaqmx-config", metavar="FILE", default=None, help="TOML with a [nidaqmx] channel table"
     )
+    p.add_argument(
+        "--rt-priority",
+        type=non_negative_int,
+        default=0,
+        metavar="N",
+        help="run the loop under SCHED_FIFO priority N (1-99, Linux; default 0: normal scheduling)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="run directory to write")
 
 
@@ -135,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
     from pneutrack.errors import ParameterError
     from pneutrack.params import rig_to_toml
     from pneutrack.results import atomic_write_text, make_manifest, write_json
-    from pneutrack.rig.clock import FakeClock, MonotonicClock
+    from pneutrack.rig.clock import FakeClock, MonotonicClock, request_realtime_priority
     from pneutrack.rig.log import ChunkedLog, RunRecorder
     from pneutrack.rig.loop import LOOP_CHANNELS, run_loop
     from pneutrack.scenarios import load_scenario
@@ -160,6 +167,11 @@ def run(args: argparse.Namespace) -> int:
     atomic_write_text(out / "scenario.toml", scenario.to_toml())
     write_json(out / "controller.json", ctrl.to_dict())
     clock = FakeClock() if args.fast else MonotonicClock()
+    sched = "default"
+    if args.rt_priority:
+        if args.rt_priority > 99:
+            raise ParameterError(f"--rt-priority {args.rt_priority}: allowed 1..99")
+        sched = request_realtime_priority(args.rt_priority)
     base = make_manifest(
         command=args.argv,
         rig=rig,
@@ -176,6 +188,7 @@ def run(args: argparse.Namespace) -> int:
             "Ts": rig.timing.Ts,
             "clock": "fake (as fast as possible)" if args.fast else "monotonic (real time)",
             "overrun": args.overrun,
+            "scheduling": sched,
             "channels": list(LOOP_CHANNELS),
             "samples_planned": len(refs),
         },

@@ -15,10 +15,11 @@ injectable clock, without sleeping on the real clock in tests).
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Protocol, runtime_checkable
 
-__all__ = ["Clock", "MonotonicClock", "FakeClock"]
+__all__ = ["Clock", "MonotonicClock", "FakeClock", "request_realtime_priority"]
 
 
 @runtime_checkable
@@ -100,3 +101,28 @@ class FakeClock:
         if dt_ns < 0:
             raise ValueError(f"dt_ns = {dt_ns}: a monotonic clock cannot go back")
         self.t_ns += int(dt_ns)
+
+
+def request_realtime_priority(priority: int) -> str:
+    """Ask the OS to run this process under SCHED_FIFO at ``priority`` (1-99, Linux).
+
+    Called explicitly by the CLI (``pneutrack run --rt-priority N``), never implicitly.
+    Threads created afterwards (the log writer) inherit the policy. On a shared machine a
+    FIFO process preempts everything of lower priority on its CPU while it spins; the
+    loop spins at most ``spin_ns`` per period, so it leaves the CPU idle most of the time.
+
+    Returns
+    -------
+    str
+        What was obtained, e.g. ``'SCHED_FIFO 50'`` or ``'SCHED_OTHER (refused: ...)'``.
+    """
+    if not 1 <= priority <= 99:
+        raise ValueError(f"priority = {priority}: allowed 1..99")
+    setter = getattr(os, "sched_setscheduler", None)
+    if setter is None:
+        return "default scheduling (SCHED_FIFO not available on this OS)"
+    try:
+        setter(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        return f"SCHED_OTHER (SCHED_FIFO refused: {exc})"
+    return f"SCHED_FIFO {priority}"
