@@ -8,6 +8,13 @@ second process) it runs the controller at rest for the given time on
 (wake-up time minus deadline), the compute time (read + step + write) and the missed
 deadlines. Target (issue 5): p99 lateness < 200 us and no missed deadline in 10 s
 against sim. Figures are printed, never asserted; a loaded machine shows in the max.
+
+``--rt-priority N`` runs client and server under SCHED_FIFO (Linux): on a shared machine
+it removes the millisecond preemptions. Do not combine it with ``--spin-us 1000`` (a
+pure spin): Linux throttles real-time tasks that use more than 95 % of a CPU
+(``sched_rt_runtime_us``), which stalls the loop for ~50 ms once per second.
+Compute time after a sleep is several times that of a hot loop (~80 us vs ~12 us for the
+sim back-end here): the caches go cold while other processes run.
 """
 
 from __future__ import annotations
@@ -56,7 +63,14 @@ def main() -> None:
         default=0,
         help="SCHED_FIFO priority for client and server (0: off)",
     )
+    ap.add_argument(
+        "--spin-us",
+        type=float,
+        default=200.0,
+        help="busy-wait before each deadline [us] (default 200)",
+    )
     args = ap.parse_args()
+    spin = int(args.spin_us * 1e3)
     sched = (
         request_realtime_priority(args.rt_priority) if args.rt_priority else "default scheduling"
     )
@@ -69,7 +83,7 @@ def main() -> None:
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"load {os.getloadavg()[0]:.2f}, Python {platform.python_version()}; "
         f"{args.controller} (order {ctrl.order}), {args.seconds:g} s at {1 / rig.timing.Ts:g} Hz, "
-        f"log {'off' if args.no_log else 'on'}, {sched}"
+        f"log {'off' if args.no_log else 'on'}, {sched}, spin {args.spin_us:g} us"
     )
     with tempfile.TemporaryDirectory() as tmp:
         if args.only in (None, "sim"):
@@ -77,7 +91,7 @@ def main() -> None:
             try:
                 r = run_loop(
                     SimBackend(make_plant(rig, "rig"), n_samples=n + 2), ctrl, refs, rig=rig,
-                    clock=MonotonicClock(), log=log,
+                    clock=MonotonicClock(spin), log=log,
                 )  # fmt: skip
             finally:
                 if log is not None:
@@ -97,7 +111,7 @@ def main() -> None:
                 try:
                     r = run_loop(
                         UdpBackend("127.0.0.1", port, rig, timeout=0.5 * rig.timing.Ts), ctrl,
-                        refs, rig=rig, clock=MonotonicClock(), log=log,
+                        refs, rig=rig, clock=MonotonicClock(spin), log=log,
                     )  # fmt: skip
                 finally:
                     if log is not None:
