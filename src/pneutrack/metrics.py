@@ -251,14 +251,23 @@ def vibration_metrics(result: SimResult, windows: Sequence[tuple[float, float]])
     Returns
     -------
     dict
-        ``{"e_f": {"p2p", "freq_hz", "window"}, "e_x": {...}}``; the window with the
-        largest peak-to-peak per channel; ``None`` values when there is no steady window.
+        ``{"e_f": {"p2p", "freq_hz", "window", "reference_constant"}, "e_x": {...}}``; the
+        window with the largest peak-to-peak per channel; ``None`` values when there is no
+        steady window. ``reference_constant`` says whether that channel's reference is
+        constant over the window: only then is the error a vibration about a steady state
+        rather than a tracking error.
     """
     t = result.t
     err = _errors(result)
+    refs = {"e_f": result["F_ref"], "e_x": result["x_ref"]}
     out: dict[str, Any] = {}
     for key, e in err.items():
-        best: dict[str, Any] = {"p2p": None, "freq_hz": None, "window": None}
+        best: dict[str, Any] = {
+            "p2p": None,
+            "freq_hz": None,
+            "window": None,
+            "reference_constant": None,
+        }
         for a, b in windows:
             m = window_mask(t, [(a, b)])
             if np.count_nonzero(m) < 3:
@@ -266,7 +275,12 @@ def vibration_metrics(result: SimResult, windows: Sequence[tuple[float, float]])
             d = e[m] - np.mean(e[m])
             p2p = float(np.ptp(d))
             if best["p2p"] is None or p2p > best["p2p"]:
-                best = {"p2p": p2p, "freq_hz": _zero_cross_freq(d, b - a), "window": [a, b]}
+                best = {
+                    "p2p": p2p,
+                    "freq_hz": _zero_cross_freq(d, b - a),
+                    "window": [a, b],
+                    "reference_constant": bool(np.ptp(refs[key][m]) == 0.0),
+                }
         out[key] = best
     return out
 

@@ -204,6 +204,8 @@ def _vibration_explanation(R: _Runs, names: Sequence[str]) -> str:
         m = R.get(n, "proposed")
         if m is None or m["vibration"]["e_x"]["p2p"] is None:
             continue
+        if not m["vibration"]["e_x"].get("reference_constant", True):
+            continue  # a tracking error, not a vibration about a steady state
         v = m["vibration"]["e_x"]
         parts.append(f"{n}: {mm(v['p2p'], 2)} peak-to-peak at {v['freq_hz']:.1f} Hz")
     text = ""

@@ -1,0 +1,198 @@
+"""Tests of pneutrack.metrics on signals whose metrics are known in closed form.
+
+Reference values are hand derivations: a first-order step response
+``y = h (1 - exp(-t/tau))`` settles into a 2 % band at ``tau ln 50`` and rises from 10 % to
+90 % in ``tau ln 9``; a second-order one with damping zeta overshoots by
+``exp(-zeta pi / sqrt(1 - zeta^2))``. Times are compared to one sample period.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pneutrack.design import CONTROLLERS, closed_loop
+from pneutrack.metrics import (
+    error_stats,
+    frequency_response,
+    interaction_metrics,
+    run_metrics,
+    saturation_metrics,
+    step_metrics,
+    transient_spread,
+    vibration_metrics,
+    window_mask,
+)
+from pneutrack.params import Rig
+from pneutrack.scenarios import Step
+from pneutrack.sim import CHANNELS, SimResult
+
+TS = 1e-3
+
+
+def make_result(t: np.ndarray, **cols: np.ndarray) -> SimResult:
+    """A SimResult with the given channels (others zero; x_ref/x default to 0.143 m)."""
+    data = np.zeros((t.size, len(CHANNELS)))
+    data[:, 0] = t
+    defaults = {"x_ref": 0.143, "x": 0.143}
+    for name in CHANNELS[1:]:
+        j = CHANNELS.index(name)
+        data[:, j] = cols.get(name, defaults.get(name, 0.0))
+    return SimResult(data, {"status": "ok"})
+
+
+def first_order(h: float, tau: float, t_s: float, T: float = 2.0, channel: str = "F") -> SimResult:
+    t = np.arange(int(round(T / TS))) * TS
+    r = np.where(t >= t_s - 1e-12, h, 0.0)
+    y = np.where(t >= t_s - 1e-12, h * (1.0 - np.exp(-(t - t_s) / tau)), 0.0)
+    if channel == "F":
+        return make_result(t, F_ref=r, F=y)
+    return make_result(t, x_ref=0.143 + r, x=0.143 + y)
+
+
+def test_error_stats_reference_values() -> None:
+    s = error_stats(np.array([1.0, -1.0, 3.0]))
+    np.testing.assert_allclose(
+        [s["mean"], s["std"], s["rms"], s["max_abs"]],
+        [1.0, math.sqrt(8.0 / 3.0), math.sqrt(11.0 / 3.0), 3.0],
+        rtol=1e-15,
+        atol=0,
+    )
+    assert s["n"] == 3
+    assert error_stats(np.zeros(0)) == {
+        "mean": None,
+        "std": None,
+        "rms": None,
+        "max_abs": None,
+        "n": 0,
+    }
+
+
+def test_window_mask_is_half_open() -> None:
+    t = np.arange(10) * 0.1
+    m = window_mask(t, [(0.2, 0.5)])
+    np.testing.assert_array_equal(np.flatnonzero(m), [2, 3, 4])
+
+
+@pytest.mark.parametrize("h", [500.0, -500.0])
+def test_first_order_step_settling_and_rise(h: float) -> None:
+    tau = 0.05
+    res = first_order(h, tau, 0.2)
+    (s,) = step_metrics(res, [Step(0.2, "F", h)])
+    assert s["overshoot"] == 0.0
+    assert s["settled"]
+    assert s["settling_time"] == pytest.approx(tau * math.log(50.0), abs=TS)
+    assert s["rise_time"] == pytest.approx(tau * math.log(9.0), abs=TS)
+    assert s["band"] == pytest.approx(0.02 * abs(h), rel=1e-15)
+    assert s["simultaneous"] is False
+    assert s["cross_max_abs"] == 0.0  # x_ref constant and x at rest
+
+
+def test_second_order_overshoot() -> None:
+    zeta, wn, h, t_s = 0.3, 40.0, 0.05, 0.1
+    t = np.arange(2000) * TS
+    tau = np.maximum(t - t_s, 0.0)
+    wd = wn * math.sqrt(1 - zeta**2)
+    y = h * (
+        1
+        - np.exp(-zeta * wn * tau)
+        * (np.cos(wd * tau) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * tau))
+    )
+    res = make_result(t, x_ref=0.143 + np.where(t >= t_s, h, 0.0), x=0.143 + y)
+    (s,) = step_metrics(res, [Step(t_s, "x", h)])
+    expected = 100.0 * math.exp(-zeta * math.pi / math.sqrt(1 - zeta**2))
+    # The sampled peak misses the continuous one by at most (wd Ts)^2 / 8 relative.
+    assert s["overshoot_pct"] == pytest.approx(expected, rel=2e-3)
+
+
+def test_unsettled_step_reports_none() -> None:
+    res = first_order(1.0, 1.0, 0.1, T=0.5)
+    (s,) = step_metrics(res, [Step(0.1, "F", 1.0)])
+    assert s["settled"] is False and s["settling_time"] is None
+
+
+def test_step_window_ends_at_next_step_on_the_channel() -> None:
+    res = first_order(1.0, 0.01, 0.1, T=1.0)
+    steps = [Step(0.1, "F", 1.0), Step(0.6, "F", 0.0), Step(0.1, "x", 0.01)]
+    st = step_metrics(res, steps)
+    f = [s for s in st if s["channel"] == "F"]
+    assert f[0]["window"] == [0.1, 0.6]
+    assert f[0]["simultaneous"] is True and f[0]["cross_max_abs"] is None
+
+
+def test_vibration_frequency_and_peak_to_peak() -> None:
+    t = np.arange(4000) * TS
+    A, f = 1e-3, 3.0
+    res = make_result(t, x=0.143 + A * np.sin(2 * np.pi * f * t + 0.3))
+    v = vibration_metrics(res, [(1.0, 4.0)])["e_x"]
+    assert v["p2p"] == pytest.approx(2 * A, rel=1e-3)
+    assert v["freq_hz"] == pytest.approx(f, abs=1.0 / 3.0)  # one crossing in 3 s
+    assert v["reference_constant"] is True
+
+
+def test_saturation_fraction() -> None:
+    t = np.arange(10) * TS
+    res = make_result(t, u_a=np.r_[np.full(3, 5.0), np.zeros(7)], u_b=np.full(10, -5.0))
+    assert saturation_metrics(res, 5.0) == {"u_a": 0.3, "u_b": 1.0}
+
+
+def test_interaction_metrics_relative_to_own_step() -> None:
+    t = np.arange(100) * TS
+    F_only = make_result(t, F_ref=np.full(100, 500.0), F=np.full(100, 500.0), x=0.143 - 1e-3)
+    x_only = make_result(t, x_ref=np.full(100, 0.193), x=np.full(100, 0.193), F=np.full(100, -20.0))
+    i = interaction_metrics(F_only, x_only, F_height=500.0, x_height=0.05)
+    np.testing.assert_allclose(
+        [
+            i["x_from_F"]["max_abs"],
+            i["x_from_F"]["relative"],
+            i["F_from_x"]["max_abs"],
+            i["F_from_x"]["relative"],
+        ],
+        [1e-3, 0.02, 20.0, 0.04],
+        rtol=1e-9,  # 0.143 - 1e-3 is not exact in binary
+        atol=0,
+    )
+
+
+def test_transient_spread_is_zero_for_scaled_linear_responses() -> None:
+    a = first_order(500.0, 0.05, 0.2)
+    b = first_order(-250.0, 0.05, 0.2)
+    spread = transient_spread([(a, [Step(0.2, "F", 500.0)]), (b, [Step(0.2, "F", -250.0)])], "F")
+    assert spread == pytest.approx(0.0, abs=1e-15)
+    c = first_order(500.0, 0.1, 0.2)
+    spread = transient_spread([(a, [Step(0.2, "F", 500.0)]), (c, [Step(0.2, "F", 500.0)])], "F")
+    assert spread > 0.2
+
+
+def test_run_metrics_shape_and_si_units() -> None:
+    res = first_order(500.0, 0.05, 0.2)
+    m = run_metrics(
+        res, steps=[Step(0.2, "F", 500.0)], steady=[(1.0, 2.0)], scenario="s", controller="p",
+        plant="paper", u_max=5.0,
+    )  # fmt: skip
+    assert set(m) >= {"scenario", "controller", "plant", "whole", "steady", "steps", "interaction"}
+    assert set(m["whole"]) == {"e_f", "e_x"}
+    assert set(m["whole"]["e_x"]) >= {"mean", "std", "rms", "max_abs"}
+    assert m["steady"]["e_f"]["max_abs"] == pytest.approx(500.0 * math.exp(-0.8 / 0.05), rel=1e-3)
+    assert m["whole"]["e_x"]["max_abs"] == 0.0
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_frequency_response_equals_the_state_space_closed_loop(name: str) -> None:
+    """T = (I - H C_y)^-1 H C_r from H(s) of Eq. (11) equals design.closed_loop's interconnection."""
+    rig = Rig()
+    w = np.logspace(-1, 3, 40)
+    fr = frequency_response(rig, name, w)
+    ref = closed_loop(rig, name).eval(1j * w)[:, :2, :]
+    for i in range(2):
+        np.testing.assert_allclose(fr.T[:, i, i], ref[:, i, i], rtol=1e-8, atol=0)
+    # Off-diagonal: P has real interaction; the others are zero to round-off in both.
+    scale = np.array([[1.0, 1e4], [1e-4, 1.0]])  # N/m and m/N entries at comparable size
+    off = np.abs(fr.T - ref) * scale[None]
+    if name == "p":
+        np.testing.assert_allclose(fr.T[:, 1, 0], ref[:, 1, 0], rtol=1e-8, atol=0)
+        np.testing.assert_allclose(fr.T[:, 0, 1], ref[:, 0, 1], rtol=1e-8, atol=0)
+    else:
+        assert np.max(off[:, 0, 1]) < 1e-6 and np.max(off[:, 1, 0]) < 1e-6
