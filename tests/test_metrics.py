@@ -181,7 +181,7 @@ def test_run_metrics_shape_and_si_units() -> None:
 
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_frequency_response_equals_the_state_space_closed_loop(name: str) -> None:
-    """T = (I - H C_y)^-1 H C_r from H(s) of Eq. (11) equals design.closed_loop's interconnection."""
+    """T = (I - H C_y)^-1 H C_r with H(s) of Eq. (11) equals design.closed_loop."""
     rig = Rig()
     w = np.logspace(-1, 3, 40)
     fr = frequency_response(rig, name, w)
