@@ -1,0 +1,226 @@
+"""What the simulation shows for each of the paper's Section 5 claims, pinned with numbers.
+
+Each test names a claim (Figs. 7-10) and checks what the virtual rig (or the paper plant,
+where the claim is about the model) does. Where the simulation does not support a claim,
+the test pins the finding and its reason; nothing is tuned to make a claim pass.
+
+Reference values: the P controller's steady-state errors are a hand derivation. At rest
+(v = 0, dP/dt = 0) the deviation-form valve flows of Eqs. (7)-(10) vanish, so each chamber
+holds ``k_p0 (P - P_0) = k_q u``; the force is then
+F = F* + (A1 + A2)(k_qa u_a + k_qb u_b)/k_p0 with F* = 2 (A1 P10 - A2 P20) = 15.6 N (Table 1's
+pressures do not make F0 = 0: the plant holds F0 with small valve offsets, which a P
+controller only has as errors) and, without Coulomb friction, the piston balance gives
+k_qb u_b = k_qa u_a. With u_a = K_PF e_f, u_b = K_PX e_x::
+
+    e_f = (F0 + F_step - F*) / (1 + 2 K_PF k_qa (A1 + A2) / k_p0),
+    e_x = K_PF k_qa e_f / (K_PX k_qb)
+
+independent of the chamber volumes, hence exact for the nonlinear paper plant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pneutrack.design import build_controller
+from pneutrack.metrics import (
+    interaction_metrics,
+    linear_summary,
+    normalized_step_response,
+    run_metrics,
+)
+from pneutrack.params import Rig
+from pneutrack.plant import Plant
+from pneutrack.report.claims import evaluate_claims, pooled_stats
+from pneutrack.reproduce import interaction_scenarios
+from pneutrack.scenarios import Step, load_scenario
+from pneutrack.sim import SimResult, simulate
+
+DISTINCT = ("fig7a", "fig7b", "fig9a", "fig9b", "fig10a", "fig10b")  # fig8x = fig7x references
+
+
+def run(plant: Plant, rig: Rig, controller: str, scenario: str) -> tuple[SimResult, dict]:  # type: ignore[type-arg]
+    sc = load_scenario(scenario, rig)
+    res = simulate(plant, build_controller(rig, controller), sc.references(rig), seed=0)
+    m = run_metrics(
+        res, steps=sc.steps, steady=sc.steady, scenario=scenario, controller=controller,
+        plant=plant.name, u_max=rig.valve.u_max,
+    )  # fmt: skip
+    return res, m
+
+
+def test_p_steady_state_error_equals_hand_derivation(rig: Rig, paper_plant: Plant) -> None:
+    """Fig. 7: 'a serious error occurs in the steady state' with P: the leak k_p0 needs a
+    standing command, which a P controller only gets from a standing error."""
+    p = rig.paper
+    K_PF, K_PX = rig.design.K_PF, rig.design.K_PX
+    F_star = 2.0 * (p.A1 * p.P10 - p.A2 * p.P20)
+    e_f = (p.F0 + 500.0 - F_star) / (1.0 + 2.0 * K_PF * p.k_qa * (p.A1 + p.A2) / p.k_p0)
+    e_x = K_PF * p.k_qa * e_f / (K_PX * p.k_qb)
+    sc = load_scenario("fig7a", rig).with_duration(12.0)
+    res = simulate(
+        paper_plant.with_viscous_friction_only(), build_controller(rig, "p"), sc.references(rig)
+    )
+    ef, ex = res.errors()
+    # The nonlinear plant away from x0 settles slowly (0.1 % of e_f still moving at 4 s), so
+    # compare the last 0.5 s of a 12 s run; 1e-5 is what remains of that mode.
+    np.testing.assert_allclose(ef[-500:].mean(), e_f, rtol=1e-5, atol=0)
+    np.testing.assert_allclose(ex[-500:].mean(), e_x, rtol=1e-5, atol=0)
+    assert e_f == pytest.approx(12.47, abs=0.01) and e_x == pytest.approx(1.055e-3, abs=1e-6)
+
+
+def test_p_steady_state_error_on_the_rig(rig: Rig, rig_plant: Plant) -> None:
+    """On the rig the mean errors match the derivation to a few per cent (the rig's orifice
+    valves are calibrated to Table 1's k_q, k_p0) and P hunts about them (stiction)."""
+    _, m = run(rig_plant, rig, "p", "fig7a")
+    assert m["steady"]["e_f"]["mean"] == pytest.approx(12.47, rel=0.05)
+    assert m["steady"]["e_x"]["mean"] == pytest.approx(1.055e-3, rel=0.15)
+    v = m["vibration"]["e_x"]
+    assert v["p2p"] > 1e-3 and 0.5 < v["freq_hz"] < 10.0  # 'slack vibrations', ~2 mm at ~2 Hz
+
+
+@pytest.mark.parametrize("controller", ["p", "proposed"])
+def test_interaction_single_channel_runs(rig: Rig, rig_plant: Plant, controller: str) -> None:
+    """Fig. 7 shows interaction with P; Eq. (19) says the proposed controller removes it.
+    On the rig P moves x by ~16 mm (32 % of the x step) for a 500 N force step and F by
+    ~200 N (40 %) for a 0.05 m position step; the proposed controller cuts both by 4-7x but
+    not to the 2 % band: saturation and the rig's unmodelled dynamics."""
+    fo, xo = interaction_scenarios(load_scenario("fig7a", rig))
+    ctrl = build_controller(rig, controller)
+    rf = simulate(rig_plant, ctrl, fo.references(rig))
+    rx = simulate(rig_plant, ctrl, xo.references(rig))
+    i = interaction_metrics(rf, rx, F_height=500.0, x_height=0.05)
+    if controller == "p":
+        assert i["x_from_F"]["relative"] > 0.2 and i["F_from_x"]["relative"] > 0.2
+    else:
+        assert 0.02 < i["x_from_F"]["relative"] < 0.1
+        assert 0.02 < i["F_from_x"]["relative"] < 0.15
+
+
+def test_linear_loops_decouple_exactly(rig: Rig) -> None:
+    """Eq. (19) for the model: with H(s) the cross responses vanish to round-off."""
+    for name in ("noninteracting", "proposed"):
+        lin = linear_summary(rig, name)
+        assert lin["x_per_F"] < 1e-15 and lin["F_per_x"] < 1e-9
+    lin = linear_summary(rig, "p")
+    assert lin["x_per_F"] > 1e-5 and lin["F_per_x"] > 1e3
+
+
+@pytest.mark.parametrize("scenario", DISTINCT)
+def test_proposed_steady_errors_smaller_than_p(rig: Rig, rig_plant: Plant, scenario: str) -> None:
+    """Figs. 8-10: steady-window RMS errors of the proposed controller are below P's in
+    every scenario, by 10x or more for the force; for the position in the step scenarios
+    only barely (1.51 vs 1.60 mm in fig7a), because the proposed controller hunts too."""
+    _, mp = run(rig_plant, rig, "p", scenario)
+    _, mq = run(rig_plant, rig, "proposed", scenario)
+    for key in ("e_f", "e_x"):
+        assert mq["steady"][key]["rms"] < mp["steady"][key]["rms"], key
+    assert mq["steady"]["e_f"]["rms"] < 0.15 * mp["steady"]["e_f"]["rms"]
+
+
+@pytest.mark.parametrize("scenario", ["fig10a", "fig10b"])
+def test_proposed_much_smaller_errors_sine_sine(rig: Rig, rig_plant: Plant, scenario: str) -> None:
+    """Fig. 10: whole-run RMS errors at most a quarter of P's on both channels."""
+    _, mp = run(rig_plant, rig, "p", scenario)
+    _, mq = run(rig_plant, rig, "proposed", scenario)
+    for key in ("e_f", "e_x"):
+        assert mq["whole"][key]["rms"] < 0.25 * mp["whole"][key]["rms"], key
+
+
+def test_proposed_step_errors_not_smaller_finding(rig: Rig, rig_plant: Plant) -> None:
+    """Fig. 8 claims much smaller errors for steps. Not supported over whole runs: H_YR is
+    type 3 (NOTES trap 4) and overshoots 20 % / 58 % even linearly; on the rig the valves
+    saturate (trap 5) and the integrators wind up, 34 % / 90 %. Whole-run RMS is then
+    *larger* than P's."""
+    _, mp = run(rig_plant, rig, "p", "fig8a")
+    _, mq = run(rig_plant, rig, "proposed", "fig8a")
+    lin = linear_summary(rig, "proposed")
+    assert lin["overshoot_F_pct"] == pytest.approx(20.1, abs=0.5)
+    assert lin["overshoot_x_pct"] == pytest.approx(57.8, abs=0.5)
+    os = {s["channel"]: s["overshoot_pct"] for s in mq["steps"]}
+    assert os["F"] > lin["overshoot_F_pct"] and os["x"] > lin["overshoot_x_pct"]
+    assert mq["saturation"]["u_b"] > 0.01
+    assert mq["whole"]["e_x"]["rms"] > mp["whole"]["e_x"]["rms"]
+
+
+def test_proposed_limit_cycle_is_friction(rig: Rig, rig_plant: Plant) -> None:
+    """Why Fig. 8's std e_x = 0.2 mm is not reproduced: with the rig's Coulomb friction and
+    stiction the proposed controller's integrators hunt, ~3 mm peak-to-peak at ~3 Hz; with
+    viscous friction only the steady std drops below 0.02 mm."""
+    _, m = run(rig_plant, rig, "proposed", "fig8a")
+    v = m["vibration"]["e_x"]
+    assert v["p2p"] > 2e-3 and 1.0 < v["freq_hz"] < 6.0
+    assert m["steady"]["e_x"]["std"] > 3 * 0.2e-3
+    _, mv = run(rig_plant.with_viscous_friction_only(), rig, "proposed", "fig8a")
+    assert mv["steady"]["e_x"]["std"] < 2e-5
+    assert mv["vibration"]["e_x"]["p2p"] < 1e-4
+
+
+def _small_steps(
+    plant: Plant, rig: Rig, hF: float, hx: float
+) -> tuple[np.ndarray, np.ndarray, float]:
+    n = int(round(1.5 / rig.timing.Ts))
+    refs = np.zeros((n, 2))
+    refs[:, 0] = rig.paper.F0
+    refs[:, 1] = rig.paper.x0
+    k = int(round(0.2 / rig.timing.Ts))
+    refs[k:, 0] += hF
+    refs[k:, 1] += hx
+    r = simulate(plant, build_controller(rig, "proposed"), refs)
+    u = float(max(np.abs(r["u_a"]).max(), np.abs(r["u_b"]).max()))
+    return (
+        normalized_step_response(r, Step(0.2, "F", hF), 1.0),
+        normalized_step_response(r, Step(0.2, "x", hx), 1.0),
+        u,
+    )
+
+
+def test_proposed_transient_invariant_with_step_width_on_paper_plant(
+    rig: Rig, paper_plant: Plant
+) -> None:
+    """Fig. 8: 'the transient ... is not changed by the variation of reference inputs'. On the
+    paper plant with viscous friction, unsaturated (|u| < 3 V), steps of 40 N / 2 mm and half
+    of them give normalized responses equal to 1e-3 of the step. Not to 1e-9: Eqs. (1)-(4)
+    are nonlinear (P V products), and the residual shrinks with the step."""
+    plant = paper_plant.with_viscous_friction_only()
+    F1, x1, u1 = _small_steps(plant, rig, 40.0, 0.002)
+    F2, x2, u2 = _small_steps(plant, rig, 20.0, 0.001)
+    assert max(u1, u2) < 0.6 * rig.valve.u_max
+    np.testing.assert_allclose(F2, F1, rtol=0, atol=1e-3)
+    np.testing.assert_allclose(x2, x1, rtol=0, atol=2e-3)
+
+
+def test_coulomb_friction_breaks_small_step_invariance_finding(
+    rig: Rig, paper_plant: Plant
+) -> None:
+    """Finding: with the paper's own Coulomb term F_c sgn(v) (30 N assumed, NOTES trap 6) the
+    position transient of a 2 mm step is not that of a 1 mm step: friction is a constant
+    force, relatively larger for smaller steps (normalized responses differ by > 50 %)."""
+    _, x1, _ = _small_steps(paper_plant, rig, 40.0, 0.002)
+    _, x2, _ = _small_steps(paper_plant, rig, 20.0, 0.001)
+    assert np.max(np.abs(x1 - x2)) > 0.5
+
+
+def test_pooled_stats_equals_concatenation() -> None:
+    from pneutrack.metrics import error_stats
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(1.0, 2.0, 500), rng.normal(-0.5, 1.0, 300)
+    got = pooled_stats([error_stats(a), error_stats(b)])
+    ref = error_stats(np.concatenate([a, b]))
+    np.testing.assert_allclose(
+        [got["mean"], got["std"], got["rms"]],
+        [ref["mean"], ref["std"], ref["rms"]],
+        rtol=1e-12,
+        atol=0,
+    )
+
+
+def test_claims_without_runs_are_not_assessed() -> None:
+    summary = {
+        "runs": [], "interaction": {}, "transient_invariance": {}, "linear": {}, "u_max": 5.0,
+        "lsb": {"x": 7.3e-5, "F": 0.49}, "friction": {"F_c": 30.0, "F_s": 50.0, "B": 223.0},
+    }  # fmt: skip
+    claims = evaluate_claims(summary)
+    assert claims and all(c["verdict"] == "not assessed" for c in claims)
