@@ -26,6 +26,7 @@ COMMANDS = (
     "simulate",
     "linearize",
     "design",
+    "run",
     "rig_server",
 )
 
