@@ -23,6 +23,8 @@ from pneutrack.errors import PneutrackError
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 COMMANDS = (
+    "reproduce",
+    "report",
     "simulate",
     "linearize",
     "design",
