@@ -1,0 +1,109 @@
+"""Tests of the report: figures render, the HTML is self-contained and displays in a browser.
+
+The browser test renders report.html in headless Chromium with every network request sent
+to a dead proxy and reads back the DOM after an inline script has marked each image with
+whether it decoded (naturalWidth > 0). It is skipped only when Chromium is not installed
+(CI installs the Debian package ``chromium``).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pneutrack.reproduce import reproduce
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("report")
+    reproduce(
+        out, scenarios=["fig7a", "fig10a"], controllers=["p", "proposed"], duration=1.5,
+        jobs=1, extras=False,
+    )  # fmt: skip
+    return out
+
+
+def test_importing_the_package_and_report_does_not_load_matplotlib() -> None:
+    code = (
+        "import sys, pneutrack, pneutrack.metrics, pneutrack.reproduce, pneutrack.report, "
+        "pneutrack.report.claims, pneutrack.report.html, pneutrack.report.markdown; "
+        "print('matplotlib' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_figures_are_png_and_svg(tree: Path) -> None:
+    for stem in [
+        tree / "fig7a" / "overlay",
+        tree / "fig7a" / "p" / "figure",
+        tree / "figures" / "decoupling",
+    ]:
+        png = stem.with_suffix(".png").read_bytes()
+        svg = stem.with_suffix(".svg").read_text(encoding="utf-8")
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+        assert "<svg" in svg[:2000]
+
+
+def test_html_is_self_contained(tree: Path) -> None:
+    html = (tree / "report.html").read_text(encoding="utf-8")
+    assert '<meta name="viewport"' in html
+    assert "Content-Security-Policy" in html and "default-src 'none'" in html
+    # No attribute points anywhere but an inline data: URI or an in-page anchor.
+    refs = re.findall(r"""(?:src|href)\s*=\s*["']([^"']*)["']""", html)
+    assert refs and all(r.startswith("data:image/png;base64,") or r.startswith("#") for r in refs)
+    assert not re.search(r"https?://", html)
+    assert "url(" not in html and "@import" not in html
+    n_png = len(list(tree.glob("*/overlay.png"))) + len(list(tree.glob("*/*/figure.png"))) + 2
+    assert html.count("<img ") == n_png
+
+
+def test_markdown_summary_has_tables_in_mm_and_n(tree: Path) -> None:
+    md = (tree / "summary.md").read_text(encoding="utf-8")
+    assert "RMS e_x [mm]" in md and "RMS e_f [N]" in md
+    assert "## The paper's claims" in md
+
+
+@pytest.mark.skipif(
+    CHROMIUM is None, reason="chromium is not installed (CI installs the Debian package)"
+)
+def test_report_displays_every_figure_offline_in_chromium(tree: Path, tmp_path: Path) -> None:
+    html = tree / "report.html"
+    cmd = [
+        str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-extensions",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--proxy-server=http://127.0.0.1:9", "--proxy-bypass-list=<-loopback>",  # dead port
+        "--virtual-time-budget=10000", "--dump-dom", html.as_uri(),
+    ]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    dom = out.stdout
+    total = re.search(r'data-images-total="(\d+)"', dom)
+    ok = re.search(r'data-images-ok="(\d+)"', dom)
+    assert total and ok, "the page's script did not run"
+    expected = (html.read_text(encoding="utf-8")).count("<img ")
+    assert int(total.group(1)) == expected > 0
+    assert int(ok.group(1)) == expected
+    assert 'data-loaded="0"' not in dom
+
+
+def test_report_numbers_match_metrics(tree: Path) -> None:
+    from pneutrack.results import read_json
+
+    summary = read_json(tree / "metrics.json")
+    m = next(
+        r for r in summary["runs"] if r["scenario"] == "fig10a" and r["controller"] == "proposed"
+    )
+    md = (tree / "summary.md").read_text(encoding="utf-8")
+    assert f"{1e3 * m['whole']['e_x']['rms']:.3f}" in md
+    assert np.isfinite(m["whole"]["e_f"]["rms"])
