@@ -80,7 +80,8 @@ def test_report_displays_every_figure_offline_in_chromium(tree: Path, tmp_path: 
     html = tree / "report.html"
     cmd = [
         str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-extensions",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--no-first-run", "--disable-extensions",
         f"--user-data-dir={tmp_path / 'profile'}",
         "--proxy-server=http://127.0.0.1:9", "--proxy-bypass-list=<-loopback>",  # dead port
         "--virtual-time-budget=10000", "--dump-dom", html.as_uri(),
