@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from pneutrack.report.markdown import VERDICT_MARK, text_table
-    from pneutrack.reproduce import RunOutcome, default_jobs, reproduce
+    from pneutrack.reproduce import RunOutcome, default_jobs, plan, reproduce
 
     rig = load_rig_args(args)
     jobs = args.jobs if args.jobs is not None else default_jobs()
@@ -85,8 +85,19 @@ def run(args: argparse.Namespace) -> int:
             flush=True,
         )
 
+    # Refuse unknown scenarios or controllers before announcing anything.
+    n = len(
+        plan(
+            rig,
+            scenarios=args.scenarios,
+            controllers=args.controllers,
+            plant=args.plant,
+            seed=args.seed,
+            duration=args.duration,
+        )  # fmt: skip
+    )
     print(
-        f"pneutrack reproduce: plant {args.plant!r}, {jobs} worker(s) -> {args.out}",
+        f"pneutrack reproduce: {n} runs, plant {args.plant!r}, {jobs} worker(s) -> {args.out}",
         file=sys.stderr,
     )
     summary = reproduce(

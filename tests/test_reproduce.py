@@ -1,0 +1,192 @@
+"""Tests of the reproduction: the run tree, progress, rebuilding without re-running, the
+commands, and one end-to-end run of the real command whose claim verdicts are pinned."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+import pneutrack.sim
+from pneutrack import cli
+from pneutrack.commands import report as report_cmd
+from pneutrack.commands import reproduce as reproduce_cmd
+from pneutrack.errors import ParameterError, ScenarioError
+from pneutrack.reproduce import plan, rebuild, reproduce
+from pneutrack.results import read_json
+
+RUN_FILES = (
+    "rig.toml",
+    "scenario.toml",
+    "controller.json",
+    "log.csv",
+    "manifest.json",
+    "metrics.json",
+)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[int, int, str]]]:
+    out = tmp_path_factory.mktemp("small")
+    calls: list[tuple[int, int, str]] = []
+    reproduce(
+        out, scenarios=["fig7a", "fig8a"], controllers=["p", "proposed"], duration=1.5, jobs=1,
+        progress=lambda i, n, o: calls.append((i, n, o.spec.key)),
+    )  # fmt: skip
+    return out, calls
+
+
+def test_plan_adds_interaction_and_diagnostic_runs(rig: Any) -> None:
+    specs = plan(rig)
+    keys = [s.key for s in specs]
+    assert len(keys) == len(set(keys)) == 8 * 3 + 2 * 3 + 2
+    assert "fig7a-F-only/p" in keys and "fig8a-viscous-friction/proposed" in keys
+    fo = next(s for s in specs if s.key == "fig7a-F-only/p").scenario
+    assert {s.channel for s in fo.steps} == {"F"}
+
+
+def test_plan_refuses_unknown_names(rig: Any) -> None:
+    with pytest.raises(ScenarioError):
+        plan(rig, scenarios=["fig99"])
+    with pytest.raises(ParameterError):
+        plan(rig, controllers=["pid"])
+
+
+def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
+    out, _ = small
+    runs = ["fig7a/p", "fig7a/proposed", "fig8a/p", "fig8a/proposed", "fig7a-F-only/p",
+            "fig7a-x-only/proposed", "fig8a-anti-windup/proposed"]  # fmt: skip
+    for key in runs:
+        for f in RUN_FILES + ("figure.png", "figure.svg"):
+            assert (out / key / f).is_file(), f"{key}/{f}"
+    for f in (
+        "metrics.json",
+        "summary.md",
+        "report.html",
+        "fig7a/overlay.png",
+        "figures/decoupling.svg",
+    ):
+        assert (out / f).is_file(), f
+    summary = read_json(out / "metrics.json")
+    assert {(m["scenario"], m["controller"]) for m in summary["runs"]} >= {
+        ("fig7a", "p"),
+        ("fig8a", "proposed"),
+    }
+    assert set(summary["interaction"]) == {"p", "proposed"}
+    m = read_json(out / "fig7a" / "p" / "metrics.json")
+    assert m["scenario"] == "fig7a" and m["controller"] == "p" and m["plant"] == "rig"
+    assert set(m["whole"]) == {"e_f", "e_x"} and set(m["steady"]) == {"e_f", "e_x"}
+    man = read_json(out / "fig7a" / "p" / "manifest.json")
+    assert man["scenario"] == "fig7a" and man["seed"] == 0
+
+
+def test_progress_counts_every_run(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
+    _, calls = small
+    n = calls[0][1]
+    assert [c[0] for c in calls] == list(range(1, n + 1)) and all(c[1] == n for c in calls)
+    assert len({c[2] for c in calls}) == n == 4 + 4 + 2
+
+
+def test_rebuild_does_not_simulate(
+    small: tuple[Path, list[tuple[int, int, str]]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out, _ = small
+    before = read_json(out / "metrics.json")
+
+    def boom(*a: Any, **k: Any) -> None:
+        raise AssertionError("rebuild must not simulate")
+
+    monkeypatch.setattr(pneutrack.sim, "simulate", boom)
+    (out / "report.html").unlink()
+    (out / "fig8a" / "overlay.png").unlink()
+    after = rebuild(out, jobs=1, recompute=True)
+    assert (out / "report.html").is_file() and (out / "fig8a" / "overlay.png").is_file()
+    # Metrics recomputed from log.csv (written with %.17g) equal those computed in the run.
+    b = {(m["scenario"], m["controller"]): m for m in before["runs"]}
+    for m in after["runs"]:
+        ref = b[(m["scenario"], m["controller"])]
+        for part in ("whole", "steady"):
+            for key in ("e_f", "e_x"):
+                for stat in ("mean", "std", "rms", "max_abs"):
+                    got, want = m[part][key][stat], ref[part][key][stat]
+                    if want is None:  # no steady window in these 1.5 s runs
+                        assert got is None
+                    else:
+                        assert got == pytest.approx(want, rel=1e-12, abs=1e-15)
+    assert [c["verdict"] for c in after["claims"]] == [c["verdict"] for c in before["claims"]]
+
+
+def _parse(mod: Any, argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser()
+    mod.add_arguments(p)
+    args = p.parse_args(argv)
+    args.argv = ["pneutrack", mod.NAME, *argv]
+    args.command = mod.NAME
+    return args
+
+
+def test_commands_run_and_print_progress(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "o"
+    argv = ["--out", str(out), "--scenarios", "fig10b", "--controllers", "p,proposed",
+            "--duration", "1.0", "--jobs", "1"]  # fmt: skip
+    args = _parse(reproduce_cmd, argv)
+    assert reproduce_cmd.run(args) == 0
+    cap = capsys.readouterr()
+    assert "[1/2] fig10b/p" in cap.err and "[2/2] fig10b/proposed" in cap.err
+    assert "RMS e_x [mm]" in cap.out
+    assert report_cmd.run(_parse(report_cmd, [str(out), "--jobs", "1", "--no-figures"])) == 0
+
+
+def test_report_command_on_an_empty_directory_is_an_error(tmp_path: Path) -> None:
+    with pytest.raises(ParameterError, match="no run directory"):
+        report_cmd.run(_parse(report_cmd, [str(tmp_path)]))
+
+
+@pytest.mark.skipif(
+    "reproduce" not in cli.COMMANDS, reason="pneutrack.cli does not register 'reproduce' yet"
+)
+def test_cli_bad_scenario_is_one_line_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert cli.main(["reproduce", "--out", str(tmp_path), "--scenarios", "nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown scenario" in err[0]
+
+
+def test_end_to_end_reproduce_pins_the_verdicts(tmp_path: Path) -> None:
+    """The real command, every scenario and controller on the virtual rig (about 25 s)."""
+    out = tmp_path / "full"
+    if "reproduce" in cli.COMMANDS:
+        cmd = [sys.executable, "-m", "pneutrack", "reproduce", "--out", str(out)]
+    else:  # the command module, until pneutrack.cli registers it
+        code = (
+            "import sys, argparse; from pneutrack.commands import reproduce as m; "
+            "p = argparse.ArgumentParser(); m.add_arguments(p); a = p.parse_args(sys.argv[1:]); "
+            "a.argv = ['pneutrack', 'reproduce', *sys.argv[1:]]; sys.exit(m.run(a))"
+        )
+        cmd = [sys.executable, "-c", code, "--out", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "[32/32]" in res.stderr
+    summary = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    v = {c["id"]: c for c in summary["claims"]}
+    # What the virtual rig supports ...
+    agree = ("p-interaction", "p-vibration", "p-transient-changes", "fig8-mean-e_f",
+             "fig8-std-e_f", "smaller-sine-sine")  # fmt: skip
+    for cid in agree:
+        assert v[cid]["verdict"] == "agrees", cid
+    # ... and what it does not, each with its measured reason.
+    assert v["fig8-std-e_x"]["verdict"] == "disagrees"
+    assert "limit cycle" in v["fig8-std-e_x"]["explanation"]
+    assert v["proposed-transient-invariant"]["verdict"] == "disagrees"
+    assert "trap 5" in v["proposed-transient-invariant"]["explanation"]
+    assert v["smaller-steps"]["verdict"] == "disagrees"
+    assert "type 3" in v["smaller-steps"]["explanation"]
+    assert all(m["status"] == "ok" for m in summary["runs"])
