@@ -466,12 +466,12 @@ def frequency_response(rig: Rig, name: str, omega: Array) -> FrequencyResponse:
     from pneutrack.linear import H_eval
 
     w = np.asarray(omega, dtype=np.float64)
-    s = 1j * w
+    s = np.asarray(1j * w, dtype=np.complex128)
     C = realize(rig, name).eval(s)
     H = H_eval(rig.paper, s)
     Cr, Cy = C[:, :, :2], C[:, :, 2:]
     eye = np.eye(2)
-    T = np.linalg.solve(eye[None] - H @ Cy, H @ Cr)
+    T = np.asarray(np.linalg.solve(eye[None] - H @ Cy, H @ Cr), dtype=np.complex128)
     return FrequencyResponse(name, w, C, T)
 
 

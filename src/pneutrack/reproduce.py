@@ -215,7 +215,7 @@ def plan(
                 paper_controllers=(),
                 source=f"derived:{base.name}",
             )
-            specs.append(RunSpec(sc, "proposed", plant, seed, group="diagnostic", **kw))  # type: ignore[arg-type]
+            specs.append(RunSpec(sc, "proposed", plant, seed, group="diagnostic", **kw))
     return specs
 
 
@@ -331,13 +331,15 @@ def _design_figures(out: str, rig: Rig, controllers: Sequence[str]) -> str:
     w = np.logspace(-1, 3, 300)
     frs = [frequency_response(rig, c, w) for c in controllers]
     d = design(rig)
-    diag = lambda m: np.diagonal(m, axis1=1, axis2=2)  # noqa: E731
+    s = np.asarray(1j * w, dtype=np.complex128)
+
+    def diag(m: np.ndarray) -> np.ndarray:
+        return np.diagonal(m, axis1=1, axis2=2)
+
     fdir = Path(out) / "figures"
     fg.save(fg.controller_figure(frs), fdir / "controllers")
     fg.save(
-        fg.decoupling_figure(
-            frs, H_YR=diag(eval_diag(d.H_YR, 1j * w)), Hm=diag(eval_diag(d.Hm, 1j * w))
-        ),
+        fg.decoupling_figure(frs, H_YR=diag(eval_diag(d.H_YR, s)), Hm=diag(eval_diag(d.Hm, s))),
         fdir / "decoupling",
     )
     return str(fdir)
@@ -553,7 +555,7 @@ def reproduce(
         # The design figures need no run: start them first so they overlap the runs.
         side = [_submit(pool, _design_figures, str(outp), rig, ctrls)]
         lin_fut = _submit(pool, _linear_all, rig, ctrls)
-        left = {}
+        left: dict[str, int] = {}
         for s in specs:
             left[s.scenario.name] = left.get(s.scenario.name, 0) + 1
         run_futs = {_submit(pool, execute, s, rig, str(outp), cmd): s for s in specs}
