@@ -406,6 +406,11 @@ def _report_figures(
         f.result()
 
 
+def _scenario_order(name: str) -> tuple[int, str]:
+    """Builtins in the paper's order, then derived and user scenarios by name."""
+    return (SCENARIOS.index(name), "") if name in SCENARIOS else (len(SCENARIOS), name)
+
+
 def _controller_order(name: str) -> int:
     from pneutrack.design import CONTROLLERS
 
@@ -434,7 +439,9 @@ def summarize(
     from pneutrack.report.claims import evaluate_claims
 
     out = Path(out)
-    runs = sorted(metrics, key=lambda m: (m["scenario"], _controller_order(m["controller"])))
+    runs = sorted(
+        metrics, key=lambda m: (*_scenario_order(m["scenario"]), _controller_order(m["controller"]))
+    )
     by = {(m["scenario"], m["controller"]): m for m in runs}
     ctrls = sorted({m["controller"] for m in runs}, key=_controller_order)
     interaction: dict[str, Any] = {}
