@@ -39,3 +39,5 @@ def test_truncated_last_line_is_dropped(tmp_path: Path) -> None:
     (tmp_path / "log.csv").write_text(text[: len(text) - 7])  # crash in the middle of a row
     back = read_log_csv(tmp_path / "log.csv")
     np.testing.assert_array_equal(back.data, data[:9])
+    (tmp_path / "log.csv").write_text(text[:-2])  # every field there, the last one cut short
+    np.testing.assert_array_equal(read_log_csv(tmp_path / "log.csv").data, data[:9])

@@ -151,6 +151,8 @@ def read_log_csv(path: str | Path, meta: dict[str, Any] | None = None) -> SimRes
     lines = text.splitlines()
     if not lines:
         raise ParameterError(f"log {str(p)!r} is empty")
+    if len(lines) > 1 and not text.endswith("\n"):
+        lines = lines[:-1]  # a row without its newline was cut short: its last number may be too
     channels = tuple(c.strip() for c in lines[0].split(","))
     if "t" not in channels:
         raise ParameterError(f"log {str(p)!r}: header has no 't' column")
