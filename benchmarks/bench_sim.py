@@ -79,7 +79,8 @@ def compile_time() -> float:
         "import time\n"
         "t0 = time.perf_counter()\n"
         "from pneutrack.params import Rig\nfrom pneutrack.plant import make_plant\n"
-        "from pneutrack.design import build_controller\nfrom pneutrack.scenarios import load_scenario\n"
+        "from pneutrack.design import build_controller\n"
+        "from pneutrack.scenarios import load_scenario\n"
         "from pneutrack.sim import simulate\n"
         "r = Rig(); p = make_plant(r, 'rig'); c = build_controller(r, 'p')\n"
         "refs = load_scenario('fig7a').with_duration(10.0).references(r)\n"
@@ -89,7 +90,9 @@ def compile_time() -> float:
     )
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+        )
     jit, imports = (float(v) for v in out.stdout.split())
     return jit
 
@@ -120,8 +123,10 @@ def main() -> None:
         if ok and chosen is None:
             chosen = ns
         print(f"  {ns:8d}  {h * 1e3:9.3f}  {rel:.2e}{'  <= 0.1 %' if ok else ''}")
-    print(f"  largest step within 0.1 %: substeps = {chosen} ({rig.timing.Ts / chosen * 1e3:.2f} ms);"
-          f" [timing] substeps = {rig.timing.substeps}")
+    print(
+        f"  largest step within 0.1 %: substeps = {chosen} ({rig.timing.Ts / chosen * 1e3:.2f} ms);"
+        f" [timing] substeps = {rig.timing.substeps}"
+    )
 
     reps = 5 if args.quick else 15
     walls = []
@@ -130,17 +135,25 @@ def main() -> None:
         simulate(plant, ctrl, refs)
         walls.append(time.perf_counter() - t0)
     w_numba = statistics.median(walls)
-    print(f"\nnumba simulator, {T:.0f} s, substeps {rig.timing.substeps}: median wall {w_numba * 1e3:.1f} ms"
-          f" over {reps} runs -> {T / w_numba:.0f} x real time")
+    print(
+        f"\nnumba simulator, {T:.0f} s, substeps {rig.timing.substeps}: "
+        f"median wall {w_numba * 1e3:.1f} ms"
+        f" over {reps} runs -> {T / w_numba:.0f} x real time"
+    )
 
     T_ivp = 1.0 if args.quick else 2.0
     n_ivp = round(T_ivp / rig.timing.Ts)
     w_ivp = solve_ivp_run(rig, plant, ctrl, refs[:n_ivp], seed=0)
-    print(f"solve_ivp RK45 per control sample, first {T_ivp:.0f} s of the same run: wall {w_ivp:.2f} s"
-          f" -> {T_ivp / w_ivp:.1f} x real time")
+    print(
+        f"solve_ivp RK45 per control sample, first {T_ivp:.0f} s of the same run: "
+        f"wall {w_ivp:.2f} s"
+        f" -> {T_ivp / w_ivp:.1f} x real time"
+    )
     ratio = (T / w_numba) / (T_ivp / w_ivp)
     print(f"ratio numba / solve_ivp (simulated s per wall s): {ratio:.0f}")
-    print(f"\nJIT compile time of the simulator (fresh process, empty cache): {compile_time():.2f} s")
+    print(
+        f"\nJIT compile time of the simulator (fresh process, empty cache): {compile_time():.2f} s"
+    )
 
 
 if __name__ == "__main__":

@@ -17,7 +17,11 @@ from pneutrack.sim import CHANNELS
 
 def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "pneutrack", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+        [sys.executable, "-m", "pneutrack", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
     )
 
 
@@ -42,8 +46,8 @@ def test_import_does_not_load_matplotlib_or_control() -> None:
 
 def test_simulate_writes_log_and_manifest(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    rc = main(["simulate", "--scenario", "fig7a", "--controller", "p", "--plant", "rig", "--seed", "5",
-               "--duration", "0.5", "--out", str(out)])  # fmt: skip
+    rc = main(["simulate", "--scenario", "fig7a", "--controller", "p", "--plant", "rig",
+               "--seed", "5", "--duration", "0.5", "--out", str(out)])  # fmt: skip
     assert rc == 0
     with open(out / "log.csv", newline="") as fh:
         rows = list(csv.reader(fh))
@@ -53,7 +57,13 @@ def test_simulate_writes_log_and_manifest(tmp_path: Path) -> None:
     assert man["seed"] == 5 and man["plant"] == "rig" and man["controller"] == "p"
     assert man["command"][:2] == ["pneutrack", "simulate"]
     assert man["rig"]["paper"]["A1"] == 1.26e-3 and man["pneutrack_version"]
-    assert {p.name for p in out.iterdir()} == {"log.csv", "manifest.json", "rig.toml", "scenario.toml", "controller.json"}
+    assert {p.name for p in out.iterdir()} == {
+        "log.csv",
+        "manifest.json",
+        "rig.toml",
+        "scenario.toml",
+        "controller.json",
+    }
 
 
 def test_linearize_json(capsys: pytest.CaptureFixture[str]) -> None:
@@ -87,7 +97,9 @@ def test_design_export_shape(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         ("", ["--controller", "pid"], "--controller"),
     ],
 )
-def test_bad_input_is_one_line_and_exit_2(tmp_path: Path, rig_text: str | None, args: list[str], needle: str) -> None:
+def test_bad_input_is_one_line_and_exit_2(
+    tmp_path: Path, rig_text: str | None, args: list[str], needle: str
+) -> None:
     base = ["simulate", "--scenario", "fig7a", "--out", str(tmp_path / "o")]
     if rig_text is not None:
         (tmp_path / "r.toml").write_text(rig_text)
@@ -105,4 +117,8 @@ def test_scenario_outside_the_stroke_is_refused(tmp_path: Path) -> None:
     f = tmp_path / "far.toml"
     f.write_text('name = "far"\nduration = 1.0\n[x_ref]\nsteps = [{ t = 0.1, height = 0.2 }]\n')
     r = _run("simulate", "--scenario", str(f), "--out", str(tmp_path / "o"))
-    assert r.returncode == 2 and "x_soft_min/max" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert (
+        r.returncode == 2
+        and "x_soft_min/max" in r.stderr
+        and len(r.stderr.strip().splitlines()) == 1
+    )

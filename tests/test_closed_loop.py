@@ -18,7 +18,9 @@ from pneutrack.scenarios import load_scenario
 from pneutrack.sim import SimResult, simulate
 
 
-def _run(rig: Rig, plant: str, name: str, scenario: str = "fig8a", duration: float = 8.0) -> SimResult:
+def _run(
+    rig: Rig, plant: str, name: str, scenario: str = "fig8a", duration: float = 8.0
+) -> SimResult:
     sc = load_scenario(scenario).with_duration(duration)
     return simulate(make_plant(rig, plant), build_controller(rig, name), sc.references(rig))
 
@@ -45,7 +47,9 @@ def test_p_leaves_the_offsets_of_eqs_7_to_13_on_the_frictionless_paper_plant() -
     np.testing.assert_allclose([e_f.mean(), e_x.mean()], [12.46, 1.055e-3], rtol=2e-3, atol=0)
 
 
-def test_coulomb_friction_makes_the_proposed_controller_hunt_by_under_a_millimetre(rig: Rig) -> None:
+def test_coulomb_friction_makes_the_proposed_controller_hunt_by_under_a_millimetre(
+    rig: Rig,
+) -> None:
     e_f, e_x = _steady(_run(rig, "paper", "proposed"))
     assert abs(e_x.mean()) < 0.05e-3 and abs(e_f.mean()) < 0.1
     assert 0.2e-3 < np.abs(e_x).max() < 1.5e-3  # the stick-slip cycle, F_c = 30 N
@@ -77,7 +81,9 @@ def test_noninteracting_has_no_cross_coupling_on_the_paper_plant() -> None:
 
 
 @pytest.mark.parametrize("scenario", ["fig8a", "fig8b", "fig9a", "fig9b", "fig10a", "fig10b"])
-def test_on_the_rig_the_proposed_controller_has_the_smallest_steady_offsets(rig: Rig, scenario: str) -> None:
+def test_on_the_rig_the_proposed_controller_has_the_smallest_steady_offsets(
+    rig: Rig, scenario: str
+) -> None:
     """Errors over the scenario's steady window: the observer integrates both channels.
 
     x: the proposed controller's mean error is the smallest of the three. F: its mean is
@@ -104,7 +110,10 @@ def test_stiction_makes_the_proposed_controller_hunt_on_the_rig(rig: Rig) -> Non
     """
     sc = load_scenario("fig8a")
     std = {}
-    for label, r in (("default", rig), ("frictionless", rig.with_overrides(paper={"F_c": 0.0}, friction={"F_s": 0.0}))):
+    for label, r in (
+        ("default", rig),
+        ("frictionless", rig.with_overrides(paper={"F_c": 0.0}, friction={"F_s": 0.0})),
+    ):
         res = _run(r, "rig", "proposed", "fig8a", sc.duration)
         std[label] = float(_steady(res, sc.steady[0][0])[1].std())
     assert 0.5e-3 < std["default"] < 3e-3 and std["frictionless"] < 2e-5, std

@@ -14,7 +14,9 @@ def test_paper_plant_linearization_equals_eq_11() -> None:
     p = Rig().paper
     rig = Rig().with_overrides(paper={"F0": 2 * (p.A1 * p.P10 - p.A2 * p.P20)})
     plant = make_plant(rig, "paper")
-    np.testing.assert_allclose(plant.equilibrium.X[2:6], [p.P10, p.P20, p.P10, p.P20], rtol=1e-15, atol=0)
+    np.testing.assert_allclose(
+        plant.equilibrium.X[2:6], [p.P10, p.P20, p.P10, p.P20], rtol=1e-15, atol=0
+    )
     c = compare(plant)
     # Central differences of a bilinear right-hand side: round-off only.
     assert c.max_rel_diff < 1e-6, (c.max_rel_diff, c.worst_entry, c.worst_omega)

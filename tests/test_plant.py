@@ -81,8 +81,12 @@ def test_paper_equilibrium_closed_form(rig: Rig, paper_plant: Plant) -> None:
     p = rig.paper
     d = (p.A2 * p.P20 - p.A1 * p.P10) / (p.A1 + p.A2)
     np.testing.assert_allclose(d, -3250.0, rtol=1e-12, atol=0)
-    np.testing.assert_allclose(paper_plant.equilibrium.X[2:6], [p.P10 + d, p.P20 - d] * 2, rtol=1e-14, atol=0)
-    np.testing.assert_allclose(paper_plant.equilibrium.u0, [d * p.k_p0 / p.k_qa, d * p.k_p0 / p.k_qb], rtol=1e-14, atol=0)
+    np.testing.assert_allclose(
+        paper_plant.equilibrium.X[2:6], [p.P10 + d, p.P20 - d] * 2, rtol=1e-14, atol=0
+    )
+    np.testing.assert_allclose(
+        paper_plant.equilibrium.u0, [d * p.k_p0 / p.k_qa, d * p.k_p0 / p.k_qb], rtol=1e-14, atol=0
+    )
 
 
 def test_rig_calibration_reproduces_table_1(rig: Rig, rig_plant: Plant) -> None:
@@ -99,7 +103,9 @@ def test_rig_calibration_reproduces_table_1(rig: Rig, rig_plant: Plant) -> None:
     assert 0.01 < np.ptp(g) / g.mean() < 0.15
 
 
-def test_rig_keeps_pressures_and_volumes_in_bounds_under_random_full_inputs(rig: Rig, rig_plant: Plant) -> None:
+def test_rig_keeps_pressures_and_volumes_in_bounds_under_random_full_inputs(
+    rig: Rig, rig_plant: Plant
+) -> None:
     rng = np.random.default_rng(7)
     X = rig_plant.equilibrium.X.copy()
     work = np.zeros((6, NX))

@@ -48,14 +48,25 @@ def test_sine_starts_at_zero_and_has_its_amplitude(rig: Rig) -> None:
         ('name = "a"\nduration = 1\nfoo = 2\n', "unknown key 'foo'"),
         ('name = "a"\nduration = 1\n[F_ref]\nsteps = [{ t = 0.1 }]\n', "missing key 'height'"),
         ('name = "a"\nduration = 1\n[F_ref]\nsteps = [{ t = 2.0, height = 1 }]\n', "after the end"),
-        ('name = "a"\nduration = 1\n[x_ref]\nsines = [{ amplitude = 0.01, frequency = 0 }]\n', "frequency = 0"),
-        ('name = "a"\nduration = 1\n[metrics]\nsteady = [[0.5, 2.0]]\n', "need t0 < t1 <= duration"),
+        (
+            'name = "a"\nduration = 1\n[x_ref]\nsines = [{ amplitude = 0.01, frequency = 0 }]\n',
+            "frequency = 0",
+        ),
+        (
+            'name = "a"\nduration = 1\n[metrics]\nsteady = [[0.5, 2.0]]\n',
+            "need t0 < t1 <= duration",
+        ),
         ('name = "a"\nduration = 1\n[F_ref]\nsteps = [{ t = 0.1, height = 5000.0 }]\n', "F_limit"),
-        ('name = "a"\nduration = 1\n[x_ref]\nsteps = [{ t = 0.1, height = -0.14 }]\n', "soft limits"),
+        (
+            'name = "a"\nduration = 1\n[x_ref]\nsteps = [{ t = 0.1, height = -0.14 }]\n',
+            "soft limits",
+        ),
         ("name = [\n", "not valid TOML"),
     ],
 )
-def test_malformed_or_out_of_range_files_are_refused(tmp_path: Path, rig: Rig, text: str, needle: str) -> None:
+def test_malformed_or_out_of_range_files_are_refused(
+    tmp_path: Path, rig: Rig, text: str, needle: str
+) -> None:
     f = tmp_path / "s.toml"
     f.write_text(text)
     with pytest.raises(ScenarioError) as exc:

@@ -65,7 +65,9 @@ def test_halving_the_step_shrinks_the_error_as_rk4_predicts() -> None:
     assert all(12.0 < r < 20.0 for r in ratios), (err, ratios)
 
 
-def test_default_substeps_are_within_0p1_percent_of_ten_times_finer(rig: Rig, rig_plant: Plant) -> None:
+def test_default_substeps_are_within_0p1_percent_of_ten_times_finer(
+    rig: Rig, rig_plant: Plant
+) -> None:
     """Justifies [timing] substeps = 2: fig7a with P on the rig, 10 s, noise off."""
     ctrl = build_controller(rig, "p")
     refs = load_scenario("fig7a").with_duration(10.0).references(rig)
@@ -124,12 +126,24 @@ def test_virtual_rig_reproduces_simulate_at_count_level(rig: Rig, rig_plant: Pla
     for k in range(len(refs)):
         cF, cx = vr.read()
         y = (s.F_min + s.lsb("F") * cF, s.x_min + s.lsb("x") * cx)
-        w = np.array([refs[k, 0] - rig.paper.F0, refs[k, 1] - rig.paper.x0, y[0] - rig.paper.F0, y[1] - rig.paper.x0])
+        w = np.array(
+            [
+                refs[k, 0] - rig.paper.F0,
+                refs[k, 1] - rig.paper.x0,
+                y[0] - rig.paper.F0,
+                y[1] - rig.paper.x0,
+            ]
+        )
         u = ctrl.step(w).copy()
         out[k] = u
         vr.write(tuple(int(np.floor((ui + centre - s.da_min) / s.lsb("da") + 0.5)) for ui in u))
     np.testing.assert_allclose(out, ref.data[:, 7:9], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(vr.true_outputs()[1], simulate(rig_plant, ctrl, np.vstack([refs, refs[-1:]]), seed=11)["x"][-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        vr.true_outputs()[1],
+        simulate(rig_plant, ctrl, np.vstack([refs, refs[-1:]]), seed=11)["x"][-1],
+        rtol=0,
+        atol=1e-12,
+    )
 
 
 def test_divergence_raises_with_the_partial_result(rig: Rig, paper_plant: Plant) -> None:
@@ -137,7 +151,9 @@ def test_divergence_raises_with_the_partial_result(rig: Rig, paper_plant: Plant)
 
     # Positive feedback on F drives the paper plant's unconstrained pressures below zero.
     D = np.array([[0.0, 0.0, 0.5, 0.0], [0.0, 0.0, 0.0, 0.0]])
-    bad = StateSpaceController("bad", np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((2, 0)), D, 1e-3, 5.0)
+    bad = StateSpaceController(
+        "bad", np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((2, 0)), D, 1e-3, 5.0
+    )
     refs = _steps(20_000, 0, 0.0, 0.0, rig)
     refs[:, 0] += 1.0
     with pytest.raises(SimulationDiverged) as exc:

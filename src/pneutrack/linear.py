@@ -233,7 +233,7 @@ def compare(plant: Plant, omega: Array = DEFAULT_OMEGA) -> Comparison:
     """Compare Eq. (11) of ``plant.rig`` with the numerical linearization of ``plant``."""
     lin = linearize(plant)
     p = plant.rig.paper
-    s = 1j * omega
+    s: CArray = (1j * omega).astype(np.complex128)
     Hm = H_eval(p, s)
     Hl = lin.eval(s)
     rel = np.abs(Hl - Hm) / np.abs(Hm)

@@ -27,7 +27,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from pneutrack.errors import ParameterError
 
@@ -119,7 +119,8 @@ class PaperParams(_Table):
         ),
     )
     k_p0: float = field(
-        default=3.09e-9, metadata=_doc("(kg/s)/Pa", "valve flow-pressure coefficient, Eqs. (7)-(10)")
+        default=3.09e-9,
+        metadata=_doc("(kg/s)/Pa", "valve flow-pressure coefficient, Eqs. (7)-(10)"),
     )
     k_qa: float = field(default=1.95e-3, metadata=_doc("(kg/s)/V", "flow gain of valve a, Eq. (7)"))
     k_qb: float = field(default=1.44e-3, metadata=_doc("(kg/s)/V", "flow gain of valve b, Eq. (9)"))
@@ -142,7 +143,9 @@ class PaperParams(_Table):
         self._positive("A1", "A2", "k_p0", "k_qa", "k_qb", "L", "M", "P10", "P20")
         self._positive("R", "T_atm", "V0")
         self._non_negative("B", "F_c")
-        _require("paper", "A2", self.A2, self.A2 < self.A1, f"< A1 = {self.A1!r} (single-rod cylinder)")
+        _require(
+            "paper", "A2", self.A2, self.A2 < self.A1, f"< A1 = {self.A1!r} (single-rod cylinder)"
+        )
         _require("paper", "kappa", self.kappa, 1.0 <= self.kappa <= 5.0 / 3.0, "in [1, 5/3]")
         _require("paper", "x0", self.x0, 0.0 < self.x0 < self.L, f"in (0, L = {self.L!r}) m")
         # Chamber volumes V_a1 = V0 - A1 (x - x0), ... must stay positive over the stroke.
@@ -157,7 +160,8 @@ class PaperParams(_Table):
             "V0",
             self.V0,
             worst > 0.0,
-            f"> {self.V0 - worst:.4g} m^3 so that every chamber volume stays positive over the stroke",
+            f"> {self.V0 - worst:.4g} m^3 so that every chamber volume stays positive "
+            "over the stroke",
         )
 
     # Derived quantities of Eq. (11).
@@ -240,7 +244,13 @@ class ValveParams(_Table):
     def _check(self) -> None:
         self._positive("u_max", "bandwidth_hz", "damping")
         self._non_negative("dead_band")
-        _require("valve", "dead_band", self.dead_band, self.dead_band < self.u_max, f"< u_max = {self.u_max!r} V")
+        _require(
+            "valve",
+            "dead_band",
+            self.dead_band,
+            self.dead_band < self.u_max,
+            f"< u_max = {self.u_max!r} V",
+        )
         _require("valve", "b", self.b, 0.0 < self.b < 1.0, "in (0, 1)")
         _require(
             "valve",
@@ -289,7 +299,8 @@ class SensorParams(_Table):
         default=2.0e-5, metadata=_doc("m", "potentiometer noise, std. ASSUMPTION: 0.02 mm")
     )
     F_min: float = field(
-        default=-1000.0, metadata=_doc("N", "load-cell reading at count 0. ASSUMPTION: 100 kgf cell")
+        default=-1000.0,
+        metadata=_doc("N", "load-cell reading at count 0. ASSUMPTION: 100 kgf cell"),
     )
     F_max: float = field(default=1000.0, metadata=_doc("N", "load-cell reading at full scale"))
     F_bits: int = field(default=12, metadata=_doc("bit", "A/D resolution of F (paper: 12)"))
@@ -303,13 +314,17 @@ class SensorParams(_Table):
             v = getattr(self, n)
             _require("sensors", n, v, 1 <= v <= 24, "an integer in [1, 24]")
         for lo, hi in (("x_min", "x_max"), ("F_min", "F_max"), ("da_min", "da_max")):
-            _require("sensors", hi, getattr(self, hi), getattr(self, hi) > getattr(self, lo), f"> {lo}")
+            _require(
+                "sensors", hi, getattr(self, hi), getattr(self, hi) > getattr(self, lo), f"> {lo}"
+            )
         self._non_negative("x_noise", "F_noise")
 
     def lsb(self, channel: str) -> float:
         """Size of one count of ``channel`` ('x', 'F' or 'da') in SI units."""
-        lo, hi, bits = getattr(self, f"{channel}_min"), getattr(self, f"{channel}_max"), getattr(
-            self, f"{channel}_bits"
+        lo, hi, bits = (
+            getattr(self, f"{channel}_min"),
+            getattr(self, f"{channel}_max"),
+            getattr(self, f"{channel}_bits"),
         )
         return float((hi - lo) / (2**bits - 1))
 
@@ -337,7 +352,9 @@ class TimingParams(_Table):
     def _check(self) -> None:
         _require("timing", "Ts", self.Ts, 1e-5 <= self.Ts <= 0.1, "in [1e-5, 0.1] s")
         _require("timing", "substeps", self.substeps, 1 <= self.substeps <= 1000, "in [1, 1000]")
-        _require("timing", "delay_samples", self.delay_samples, self.delay_samples in (0, 1), "0 or 1")
+        _require(
+            "timing", "delay_samples", self.delay_samples, self.delay_samples in (0, 1), "0 or 1"
+        )
 
 
 @dataclass(frozen=True)
@@ -365,7 +382,11 @@ class SafetyParams(_Table):
 
     def _check(self) -> None:
         _require(
-            "safety", "x_soft_max", self.x_soft_max, self.x_soft_max > self.x_soft_min, "> x_soft_min"
+            "safety",
+            "x_soft_max",
+            self.x_soft_max,
+            self.x_soft_max > self.x_soft_min,
+            "> x_soft_min",
         )
         self._positive("F_limit", "watchdog_missed", "stuck_samples", "ref_rate_x", "ref_rate_F")
 
@@ -403,21 +424,63 @@ class Rig:
     def __post_init__(self) -> None:
         p = self.paper
         _require(
-            "friction", "F_s", self.friction.F_s, self.friction.F_s >= p.F_c, f">= [paper] F_c = {p.F_c!r} N"
+            "friction",
+            "F_s",
+            self.friction.F_s,
+            self.friction.F_s >= p.F_c,
+            f">= [paper] F_c = {p.F_c!r} N",
         )
         top = max(p.P10, p.P20)
-        _require("supply", "P_s", self.supply.P_s, self.supply.P_s > top, f"> max(P10, P20) = {top!r} Pa")
+        _require(
+            "supply", "P_s", self.supply.P_s, self.supply.P_s > top, f"> max(P10, P20) = {top!r} Pa"
+        )
         low = min(p.P10, p.P20)
-        _require("supply", "P_atm", self.supply.P_atm, self.supply.P_atm < low, f"< min(P10, P20) = {low!r} Pa")
+        _require(
+            "supply",
+            "P_atm",
+            self.supply.P_atm,
+            self.supply.P_atm < low,
+            f"< min(P10, P20) = {low!r} Pa",
+        )
         s = self.safety
-        _require("safety", "x_soft_min", s.x_soft_min, 0.0 <= s.x_soft_min < p.x0, f"in [0, x0 = {p.x0!r}) m")
-        _require("safety", "x_soft_max", s.x_soft_max, p.x0 < s.x_soft_max <= p.L, f"in (x0 = {p.x0!r}, L = {p.L!r}] m")
+        _require(
+            "safety",
+            "x_soft_min",
+            s.x_soft_min,
+            0.0 <= s.x_soft_min < p.x0,
+            f"in [0, x0 = {p.x0!r}) m",
+        )
+        _require(
+            "safety",
+            "x_soft_max",
+            s.x_soft_max,
+            p.x0 < s.x_soft_max <= p.L,
+            f"in (x0 = {p.x0!r}, L = {p.L!r}] m",
+        )
         sn = self.sensors
-        _require("sensors", "x_min", sn.x_min, sn.x_min <= 0.0, "<= 0 m (the range must cover the stroke)")
-        _require("sensors", "x_max", sn.x_max, sn.x_max >= p.L, f">= L = {p.L!r} m (the range must cover the stroke)")
+        _require(
+            "sensors",
+            "x_min",
+            sn.x_min,
+            sn.x_min <= 0.0,
+            "<= 0 m (the range must cover the stroke)",
+        )
+        _require(
+            "sensors",
+            "x_max",
+            sn.x_max,
+            sn.x_max >= p.L,
+            f">= L = {p.L!r} m (the range must cover the stroke)",
+        )
         _require("sensors", "F_min", sn.F_min, sn.F_min < p.F0, f"< F0 = {p.F0!r} N")
         _require("sensors", "F_max", sn.F_max, sn.F_max > p.F0, f"> F0 = {p.F0!r} N")
-        _require("safety", "F_limit", s.F_limit, s.F_limit <= max(-sn.F_min, sn.F_max), "<= the load-cell range")
+        _require(
+            "safety",
+            "F_limit",
+            s.F_limit,
+            s.F_limit <= max(-sn.F_min, sn.F_max),
+            "<= the load-cell range",
+        )
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any], base: Rig | None = None) -> Rig:
@@ -445,7 +508,7 @@ class Rig:
                         f"unknown key [{tname}] {key}: allowed {', '.join(sorted(known))}"
                     )
             updates[tname] = replace(current, **dict(tvalue))
-        return replace(base, **updates)
+        return replace(base, **cast(dict[str, Any], updates))
 
     def with_overrides(self, **tables: Mapping[str, Any]) -> Rig:
         """Return a copy with ``table={key: value}`` overrides, validated."""

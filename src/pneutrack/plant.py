@@ -11,7 +11,8 @@ Besides X a plant carries one discrete mode, ``stuck`` (0 sliding, 1 stuck), for
 
 Mechanics (both plants)::
 
-    V_a1 = V0 - A1 (x - x0)   V_a2 = V0 + A2 (x - x0)   V_b1 = V0 + A1 (x - x0)   V_b2 = V0 - A2 (x - x0)
+    V_a1 = V0 - A1 (x - x0)   V_a2 = V0 + A2 (x - x0)
+    V_b1 = V0 + A1 (x - x0)   V_b2 = V0 - A2 (x - x0)
     dP_a1/dt = kappa/V_a1 ( P_a1 A1 v + R T G_a1)        Eq. (1)   (G: mass flow into the chamber)
     dP_a2/dt = kappa/V_a2 (-P_a2 A2 v + R T G_a2)        Eq. (2)   (the paper's G_a2 is the outflow)
     dP_b1/dt = kappa/V_b1 (-P_b1 A1 v + R T G_b1)        Eq. (3)
@@ -106,15 +107,15 @@ def _phi(pr: float, pp: Array) -> float:  # pragma: no cover - compiled
     if pr < pp[I_LAM]:
         z = (pr - b) * pp[I_INV_1MB]
         return math.sqrt(1.0 - z * z)
-    return (1.0 - pr) * pp[I_LAM_SLOPE]
+    return float((1.0 - pr) * pp[I_LAM_SLOPE])
 
 
 @njit(cache=True, inline="always")
 def _flow(c: float, p_from: float, p_to: float, pp: Array) -> float:  # pragma: no cover
     """Mass flow [kg/s] from p_from to p_to through sonic conductance c (negative if reversed)."""
     if p_from >= p_to:
-        return c * pp[I_RHO] * p_from * _phi(p_to / p_from, pp)
-    return -c * pp[I_RHO] * p_to * _phi(p_from / p_to, pp)
+        return float(c * pp[I_RHO] * p_from * _phi(p_to / p_from, pp))
+    return float(-c * pp[I_RHO] * p_to * _phi(p_from / p_to, pp))
 
 
 @njit(cache=True, inline="always")
@@ -127,11 +128,13 @@ def _opening(s: float, pp: Array) -> float:  # pragma: no cover - compiled
     o = (a - db) * pp[I_INV_SPAN]
     if o > 1.0:
         o = 1.0
-    return o if s > 0 else -o
+    return float(o if s > 0 else -o)
 
 
 @njit(cache=True)
-def _chamber_flows_rig(s: float, c_max: float, p1: float, p2: float, pp: Array) -> tuple[float, float]:  # pragma: no cover
+def _chamber_flows_rig(
+    s: float, c_max: float, p1: float, p2: float, pp: Array
+) -> tuple[float, float]:  # pragma: no cover
     """Net mass flows into the cap (1) and rod (2) chambers of one cylinder [kg/s]."""
     o = _opening(s, pp)
     cl = pp[I_CLEAK]
@@ -149,20 +152,20 @@ def _chamber_flows_rig(s: float, c_max: float, p1: float, p2: float, pp: Array) 
 @njit(cache=True, inline="always")
 def force(X: Array, pp: Array) -> float:  # pragma: no cover - compiled
     """Output force F of Eq. (6) [N]."""
-    return pp[I_A1] * (X[2] + X[4]) - pp[I_A2] * (X[3] + X[5])
+    return float(pp[I_A1] * (X[2] + X[4]) - pp[I_A2] * (X[3] + X[5]))
 
 
 @njit(cache=True, inline="always")
 def _drive(X: Array, pp: Array) -> float:  # pragma: no cover - compiled
     """Net pressure force on the moving mass, F_b - F_a [N] (Eq. 5 without friction)."""
-    return pp[I_A1] * (X[4] - X[2]) - pp[I_A2] * (X[5] - X[3])
+    return float(pp[I_A1] * (X[4] - X[2]) - pp[I_A2] * (X[5] - X[3]))
 
 
 @njit(cache=True, inline="always")
 def _breakaway(kind: int, pp: Array) -> float:  # pragma: no cover - compiled
     if pp[I_VISCOUS_ONLY] != 0.0:
         return 0.0
-    return pp[I_FS] if kind == RIG else pp[I_FC]
+    return float(pp[I_FS] if kind == RIG else pp[I_FC])
 
 
 @njit(cache=True, inline="always")
@@ -409,7 +412,7 @@ class ValveCalibration:
 
 
 def _psi(p_from: float, p_to: float, rig: Rig) -> float:
-    """Flow per unit conductance [kg/(s m^3/(s Pa))] (pure-Python twin of ``_from_supply`` and ``_to_exhaust``)."""
+    """Flow per unit conductance [kg/(s m^3/(s Pa))] (pure-Python twin of ``_flow``)."""
     v = rig.valve
     rho = RHO0 * math.sqrt(T0_ISO / rig.paper.T_atm)
     if p_from < p_to:
@@ -464,12 +467,15 @@ def calibrate_valves(
     def kp_unit(P: float) -> float:
         h = 1e-3 * P
         return -(
-            (_psi(ps, P + h, rig) - _psi(P + h, pa, rig)) - (_psi(ps, P - h, rig) - _psi(P - h, pa, rig))
+            (_psi(ps, P + h, rig) - _psi(P + h, pa, rig))
+            - (_psi(ps, P - h, rig) - _psi(P - h, pa, rig))
         ) / (2 * h)
 
     kp_mean = 0.5 * (kp_unit(P1) + kp_unit(P2))
     if not kp_mean > 0:
-        raise ParameterError("valve calibration: the centre leakage gives no flow-pressure coefficient")
+        raise ParameterError(
+            "valve calibration: the centre leakage gives no flow-pressure coefficient"
+        )
     C_leak = p.k_p0 / kp_mean
     gains: dict[str, dict[str, float]] = {
         "a": {k: C_a * val for k, val in g.items()},
@@ -496,10 +502,12 @@ def small_signal_gains(pp: Array, P: Array, u0: Array) -> tuple[Array, Array]:
         kq[2 * j] = (gp[0] - gm[0]) / (2 * hu)
         kq[2 * j + 1] = -(gp[1] - gm[1]) / (2 * hu)
         kp[2 * j] = -(
-            _chamber_flows_rig(u, c_max, p1 + hp, p2, pp)[0] - _chamber_flows_rig(u, c_max, p1 - hp, p2, pp)[0]
+            _chamber_flows_rig(u, c_max, p1 + hp, p2, pp)[0]
+            - _chamber_flows_rig(u, c_max, p1 - hp, p2, pp)[0]
         ) / (2 * hp)
         kp[2 * j + 1] = -(
-            _chamber_flows_rig(u, c_max, p1, p2 + hp, pp)[1] - _chamber_flows_rig(u, c_max, p1, p2 - hp, pp)[1]
+            _chamber_flows_rig(u, c_max, p1, p2 + hp, pp)[1]
+            - _chamber_flows_rig(u, c_max, p1, p2 - hp, pp)[1]
         ) / (2 * hp)
     return kq, kp
 
@@ -527,7 +535,9 @@ def _calibrated_rig(rig: Rig) -> tuple[ValveCalibration, Array, Array, Array]:
             break
         C_a, C_b, C_leak = C_a * fa, C_b * fb, C_leak * fl
     else:
-        raise ParameterError("virtual rig: valve calibration did not converge; check [supply] and [valve]")
+        raise ParameterError(
+            "virtual rig: valve calibration did not converge; check [supply] and [valve]"
+        )
     final = calibrate_valves(rig, 0.5 * (P[0] + P[2]), 0.5 * (P[1] + P[3]))
     names = ("a1", "a2", "b1", "b2")
     cal = ValveCalibration(
@@ -587,7 +597,14 @@ class Plant:
     def derivative(self, X: Array, u: Array) -> Array:
         """dX/dt at state X (NX,) for command u (2,) [V] (sliding friction mode)."""
         dX = np.zeros(NX)
-        rhs(self.kind, self.pp, np.asarray(X, dtype=np.float64), np.asarray(u, dtype=np.float64), 0, dX)
+        rhs(
+            self.kind,
+            self.pp,
+            np.asarray(X, dtype=np.float64),
+            np.asarray(u, dtype=np.float64),
+            0,
+            dX,
+        )
         return dX
 
     def force(self, X: Array) -> float:
@@ -632,6 +649,9 @@ def _equilibrium_paper(rig: Rig) -> tuple[Array, Array]:
     return P, u0
 
 
+_SCALE = np.array([1e5, 1e5, 1e-3])  # unknowns of the rig equilibrium: P_1, P_2 [Pa], u [V]
+
+
 def _equilibrium_rig(rig: Rig, pp: Array) -> tuple[Array, Array]:
     """Solve, per cylinder, G_1 = G_2 = 0 and A1 P_1 - A2 P_2 = F0/2 for (P_1, P_2, u)."""
     from scipy.optimize import fsolve
@@ -640,20 +660,23 @@ def _equilibrium_rig(rig: Rig, pp: Array) -> tuple[Array, Array]:
     P = np.zeros(4)
     u0 = np.zeros(2)
     for j, c_max in enumerate((pp[I_CA], pp[I_CB])):
-        scale = np.array([1e5, 1e5, 1e-3])
 
         def eqs(z: Array, c_max: float = c_max) -> Array:
-            p1, p2, u = z * scale
+            p1, p2, u = z * _SCALE
             g1, g2 = _chamber_flows_rig(u, c_max, p1, p2, pp)
             return np.array(
-                [g1 / (p.k_p0 * 1e5), g2 / (p.k_p0 * 1e5), (p.A1 * p1 - p.A2 * p2 - 0.5 * p.F0) / 100.0]
+                [
+                    g1 / (p.k_p0 * 1e5),
+                    g2 / (p.k_p0 * 1e5),
+                    (p.A1 * p1 - p.A2 * p2 - 0.5 * p.F0) / 100.0,
+                ]
             )
 
         # Start at centre, then just outside the dead band on either side (inside it the
         # command has no effect and the Jacobian is singular).
         edge = rig.valve.dead_band + 0.01
         for u_start in (0.0, -edge, edge):
-            z0 = np.array([p.P10, p.P20, u_start]) / scale
+            z0 = np.array([p.P10, p.P20, u_start]) / _SCALE
             sol, info, ier, msg = fsolve(eqs, z0, full_output=True, xtol=1e-13)
             if ier == 1 and np.max(np.abs(eqs(sol))) <= 1e-9:
                 break
@@ -662,9 +685,11 @@ def _equilibrium_rig(rig: Rig, pp: Array) -> tuple[Array, Array]:
                 f"virtual rig: no equilibrium holds x0 = {p.x0} m, F0 = {p.F0} N ({msg.strip()}); "
                 "check [supply] P_s and [paper] P10, P20"
             )
-        p1, p2, u = sol * scale
+        p1, p2, u = sol * _SCALE
         if abs(u) >= rig.valve.u_max:
-            raise ParameterError(f"virtual rig: holding F0 = {p.F0} N needs u = {u:.3g} V beyond u_max")
+            raise ParameterError(
+                f"virtual rig: holding F0 = {p.F0} N needs u = {u:.3g} V beyond u_max"
+            )
         P[2 * j], P[2 * j + 1] = p1, p2
         u0[j] = u
     return P, u0

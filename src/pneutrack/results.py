@@ -114,7 +114,9 @@ def read_json(path: str | Path) -> Any:
         raise ParameterError(f"{str(p)!r} is not readable JSON: {exc}") from None
 
 
-def log_csv_text(data: NDArray[np.float64], channels: Sequence[str] = CHANNELS, header: bool = True) -> str:
+def log_csv_text(
+    data: NDArray[np.float64], channels: Sequence[str] = CHANNELS, header: bool = True
+) -> str:
     """CSV text of time-major samples: a header of channel names, full float precision."""
     buf = io.StringIO()
     np.savetxt(

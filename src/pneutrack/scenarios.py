@@ -95,7 +95,7 @@ class Scenario:
 
     def references(self, rig: Rig) -> Array:
         """Absolute references (F_ref [N], x_ref [m]) at t_k = k Ts, shape (n, 2)."""
-        t = np.arange(self.n_samples(rig)) * rig.timing.Ts
+        t = np.arange(self.n_samples(rig), dtype=np.float64) * rig.timing.Ts
         r = self.deviations(t)
         r[:, 0] += rig.paper.F0
         r[:, 1] += rig.paper.x0
@@ -119,12 +119,14 @@ class Scenario:
         fmax = float(np.abs(r[:, 0]).max())
         if fmax > s.F_limit:
             raise ScenarioError(
-                f"scenario {self.name!r}: |F_ref| reaches {fmax:.4g} N, above [safety] F_limit = {s.F_limit:.4g} N"
+                f"scenario {self.name!r}: |F_ref| reaches {fmax:.4g} N, "
+                f"above [safety] F_limit = {s.F_limit:.4g} N"
             )
         for t0, t1 in self.steady:
             if t1 > self.duration + 1e-9:
                 raise ScenarioError(
-                    f"scenario {self.name!r}: steady window [{t0}, {t1}] s ends after duration {self.duration} s"
+                    f"scenario {self.name!r}: steady window [{t0}, {t1}] s ends after "
+                    f"duration {self.duration} s"
                 )
 
     def with_duration(self, duration: float) -> Scenario:
@@ -151,7 +153,9 @@ class Scenario:
         if self.paper_figure:
             lines.append(f"paper_figure = {q(self.paper_figure)}")
         if self.paper_controllers:
-            lines.append("paper_controllers = [" + ", ".join(q(c) for c in self.paper_controllers) + "]")
+            lines.append(
+                "paper_controllers = [" + ", ".join(q(c) for c in self.paper_controllers) + "]"
+            )
         for ch in ("F", "x"):
             steps = [s for s in self.steps if s.channel == ch]
             sines = [w for w in self.sines if w.channel == ch]
@@ -173,7 +177,9 @@ class Scenario:
         return "\n".join(lines) + "\n"
 
 
-def _num(where: str, key: str, value: Any, positive: bool = False, non_negative: bool = False) -> float:
+def _num(
+    where: str, key: str, value: Any, positive: bool = False, non_negative: bool = False
+) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ScenarioError(f"{where}: {key} = {value!r} must be a finite number")
     if positive and not value > 0:
@@ -201,7 +207,16 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<data>") -> Scenario:
         Unknown or missing keys, wrong types, non-positive duration or frequency, windows
         outside the run.
     """
-    top = {"name", "description", "duration", "paper_figure", "paper_controllers", "F_ref", "x_ref", "metrics"}
+    top = {
+        "name",
+        "description",
+        "duration",
+        "paper_figure",
+        "paper_controllers",
+        "F_ref",
+        "x_ref",
+        "metrics",
+    }
     _keys(f"scenario {source}", data, top, {"name", "duration"})
     name = data["name"]
     if not isinstance(name, str) or not name:
@@ -279,12 +294,18 @@ def load_scenario(name_or_path: str | Path, rig: Rig | None = None) -> Scenario:
     """
     key = str(name_or_path)
     if key in SCENARIOS:
-        text = resources.files("pneutrack").joinpath("data", "scenarios", f"{key}.toml").read_text("utf-8")
+        text = (
+            resources.files("pneutrack")
+            .joinpath("data", "scenarios", f"{key}.toml")
+            .read_text("utf-8")
+        )
         source = f"builtin:{key}"
     else:
         p = Path(key)
         if not (p.suffix == ".toml" or p.exists()):
-            raise ScenarioError(f"unknown scenario {key!r}: allowed {', '.join(SCENARIOS)} or a .toml file")
+            raise ScenarioError(
+                f"unknown scenario {key!r}: allowed {', '.join(SCENARIOS)} or a .toml file"
+            )
         try:
             text = p.read_text(encoding="utf-8")
         except FileNotFoundError:

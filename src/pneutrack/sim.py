@@ -43,7 +43,8 @@ __all__ = [
 Array = NDArray[np.float64]
 
 CHANNELS = (
-    "t", "F_ref", "x_ref", "F", "x", "F_meas", "x_meas", "u_a", "u_b", "P_a1", "P_a2", "P_b1", "P_b2",
+    "t", "F_ref", "x_ref", "F", "x", "F_meas", "x_meas",
+    "u_a", "u_b", "P_a1", "P_a2", "P_b1", "P_b2",
 )  # fmt: skip
 _C = {name: i for i, name in enumerate(CHANNELS)}
 
@@ -65,11 +66,13 @@ def adc_counts(value: float, vmin: float, lsb: float, top: float) -> float:  # p
         c = 0.0
     elif c > top:
         c = top
-    return c
+    return float(c)
 
 
 @njit(cache=True)
-def measure(X: Array, pp: Array, sc: Array, nF: float, nx: float, y: Array) -> None:  # pragma: no cover
+def measure(
+    X: Array, pp: Array, sc: Array, nF: float, nx: float, y: Array
+) -> None:  # pragma: no cover
     """Measured (F, x) into y (2,): ideal, or noise then A/D quantization."""
     F = force(X, pp)
     x = X[0]
@@ -87,7 +90,7 @@ def dac(u: float, sc: Array) -> float:  # pragma: no cover - compiled
     if sc[S_IDEAL] != 0.0:
         return u
     c = adc_counts(u + sc[S_DCEN], sc[S_DMIN], sc[S_DLSB], sc[S_DTOP])
-    return sc[S_DMIN] + sc[S_DLSB] * c - sc[S_DCEN]
+    return float(sc[S_DMIN] + sc[S_DLSB] * c - sc[S_DCEN])
 
 
 @njit(cache=True)
@@ -262,12 +265,18 @@ def simulate(
     if not np.all(np.isfinite(refs)):
         raise ParameterError("references contain NaN or infinite values")
     if abs(controller.Ts - rig.timing.Ts) > 1e-12 * rig.timing.Ts:
-        raise ParameterError(f"controller Ts = {controller.Ts} s differs from [timing] Ts = {rig.timing.Ts} s")
+        raise ParameterError(
+            f"controller Ts = {controller.Ts} s differs from [timing] Ts = {rig.timing.Ts} s"
+        )
     ideal = plant.kind == PAPER if ideal_sensors is None else ideal_sensors
     nsub = rig.timing.substeps if substeps is None else int(substeps)
     if nsub < 1:
         raise ParameterError(f"substeps = {nsub}: allowed >= 1")
-    delay = (rig.timing.delay_samples if plant.kind != PAPER else 0) if delay_samples is None else delay_samples
+    delay = (
+        (rig.timing.delay_samples if plant.kind != PAPER else 0)
+        if delay_samples is None
+        else delay_samples
+    )
     if delay not in (0, 1):
         raise ParameterError(f"delay_samples = {delay}: allowed 0 or 1")
     sm = sensor_model(rig, ideal)
@@ -278,7 +287,9 @@ def simulate(
     X = plant.equilibrium.X.copy()
     op = np.array([rig.paper.F0, rig.paper.x0])
     out = np.zeros((n, len(CHANNELS)))
-    u_prev = np.array([dac(plant.equilibrium.u0[0], sm.vector), dac(plant.equilibrium.u0[1], sm.vector)])
+    u_prev = np.array(
+        [dac(plant.equilibrium.u0[0], sm.vector), dac(plant.equilibrium.u0[1], sm.vector)]
+    )
     rows, status = _loop(
         plant.kind, plant.pp, X, 1, controller.S, controller.order, controller.u_max,
         controller._xc, refs, noise, op, sm.vector, nsub, rig.timing.Ts / nsub, delay, u_prev, out,
@@ -364,7 +375,9 @@ class VirtualRig:
         nsub = self.rig.timing.substeps
         h = self.rig.timing.Ts / nsub
         for _ in range(nsub):
-            self.mode = plant_step(self.plant.kind, self.plant.pp, self.X, self._ua, h, self.mode, self._work)
+            self.mode = plant_step(
+                self.plant.kind, self.plant.pp, self.X, self._ua, h, self.mode, self._work
+            )
         self.k += 1
 
     def true_outputs(self) -> tuple[float, float]:

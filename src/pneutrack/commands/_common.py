@@ -54,15 +54,26 @@ def add_controller(p: argparse.ArgumentParser, default: str | None = "p") -> Non
         help="observer-form anti-windup (off in the faithful reproduction)",
     )
     p.add_argument(
-        "--method", choices=("tustin", "zoh"), default="tustin", help="discretization (default tustin)"
+        "--method",
+        choices=("tustin", "zoh"),
+        default="tustin",
+        help="discretization (default tustin)",
     )
 
 
 def add_design_overrides(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--K-PF", dest="K_PF", type=positive_float, metavar="V/N", help="override [design] K_PF")
-    p.add_argument("--K-PX", dest="K_PX", type=positive_float, metavar="V/m", help="override [design] K_PX")
     p.add_argument(
-        "--omega-f", dest="omega_f", type=positive_float, metavar="RAD/S", help="override [design] omega_f"
+        "--K-PF", dest="K_PF", type=positive_float, metavar="V/N", help="override [design] K_PF"
+    )
+    p.add_argument(
+        "--K-PX", dest="K_PX", type=positive_float, metavar="V/m", help="override [design] K_PX"
+    )
+    p.add_argument(
+        "--omega-f",
+        dest="omega_f",
+        type=positive_float,
+        metavar="RAD/S",
+        help="override [design] omega_f",
     )
 
 
@@ -71,5 +82,9 @@ def load_rig_args(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from pneutrack.params import load_rig
 
     rig = load_rig(args.rig)
-    over = {k: getattr(args, k) for k in ("K_PF", "K_PX", "omega_f") if getattr(args, k, None) is not None}
+    over = {
+        k: getattr(args, k)
+        for k in ("K_PF", "K_PX", "omega_f")
+        if getattr(args, k, None) is not None
+    }
     return rig.with_overrides(design=over) if over else rig

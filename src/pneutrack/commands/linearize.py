@@ -20,7 +20,9 @@ def _fmt_poles(z: object) -> str:
     import numpy as np
 
     zz = np.sort_complex(np.asarray(z))
-    return ", ".join(f"{v.real:.4g}" if abs(v.imag) < 1e-9 else f"{v.real:.4g}{v.imag:+.4g}j" for v in zz)
+    return ", ".join(
+        f"{v.real:.4g}" if abs(v.imag) < 1e-9 else f"{v.real:.4g}{v.imag:+.4g}j" for v in zz
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,8 +64,14 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'k_qb [(kg/s)/V] b1, b2':{w}} {p.k_qb:14.5g} {kq['b1']:14.5g} {kq['b2']:.5g}")
     print(f"{'k_p0 [(kg/s)/Pa] a1, a2':{w}} {p.k_p0:14.5g} {kp['a1']:14.5g} {kp['a2']:.5g}")
     print(f"{'k_p0 [(kg/s)/Pa] b1, b2':{w}} {p.k_p0:14.5g} {kp['b1']:14.5g} {kp['b2']:.5g}")
-    print(f"{'P_1 [Pa] (a, b)':{w}} {p.P10:14.5g} {eq.pressures['P_a1']:14.5g} {eq.pressures['P_b1']:.5g}")
-    print(f"{'P_2 [Pa] (a, b)':{w}} {p.P20:14.5g} {eq.pressures['P_a2']:14.5g} {eq.pressures['P_b2']:.5g}")
+    print(
+        f"{'P_1 [Pa] (a, b)':{w}} {p.P10:14.5g} "
+        f"{eq.pressures['P_a1']:14.5g} {eq.pressures['P_b1']:.5g}"
+    )
+    print(
+        f"{'P_2 [Pa] (a, b)':{w}} {p.P20:14.5g} "
+        f"{eq.pressures['P_a2']:14.5g} {eq.pressures['P_b2']:.5g}"
+    )
     print(f"{'valve offsets u0 [V]':{w}} {'0, 0':>14} {eq.u0[0]:14.4g} {eq.u0[1]:.4g}")
     print(f"poles of Eq. (11) [rad/s]:      {_fmt_poles(c.poles_model)}")
     print(f"poles of the linearization:     {_fmt_poles(c.poles_lin)}")

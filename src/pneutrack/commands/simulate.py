@@ -19,13 +19,17 @@ HELP = "simulate one scenario with one controller; writes DIR/log.csv and DIR/ma
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", required=True, metavar="NAME|FILE", help="fig7a ... fig10b or a TOML file")
+    p.add_argument(
+        "--scenario", required=True, metavar="NAME|FILE", help="fig7a ... fig10b or a TOML file"
+    )
     add_controller(p)
     add_plant(p)
     add_rig(p)
     add_design_overrides(p)
     p.add_argument("--seed", type=non_negative_int, default=0, help="sensor-noise seed (default 0)")
-    p.add_argument("--duration", type=positive_float, metavar="S", help="override the scenario's duration [s]")
+    p.add_argument(
+        "--duration", type=positive_float, metavar="S", help="override the scenario's duration [s]"
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="run directory to write")
 
 
