@@ -1,9 +1,11 @@
 """pneutrack: simultaneous position and force tracking with two pneumatic cylinders.
 
 Importing the package loads numpy only; matplotlib, numba kernels and python-control
-are imported by the modules that need them.
+are imported by the modules that need them. On first import after the kernel sources
+change, stale numba cache files are removed (:mod:`pneutrack._jitcache`).
 """
 
+from pneutrack._jitcache import ensure_fresh as _ensure_fresh
 from pneutrack.errors import (
     DesignError,
     ParameterError,
@@ -15,6 +17,8 @@ from pneutrack.errors import (
 from pneutrack.params import Rig, load_rig
 
 __version__ = "0.1.0"
+
+_ensure_fresh()
 
 __all__ = [
     "DesignError",
