@@ -1,0 +1,232 @@
+"""``pneutrack report DIR`` on a single run directory (``simulate`` or ``run --out DIR``).
+
+The metrics are checked against :func:`pneutrack.metrics.run_metrics` computed here from the
+same files; the HTML against the same self-containment rules as the reproduction's report.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from pneutrack import cli
+from pneutrack.metrics import run_metrics
+from pneutrack.params import load_rig
+from pneutrack.report.run_report import RUN_KEYS
+from pneutrack.results import read_json, read_log_csv, write_json
+from pneutrack.scenarios import parse_scenario
+from pneutrack.sim import SimResult
+
+# fig8a has its steady window at [3.5, 5] s; 4 s keeps part of it, so it is not empty.
+DURATION = "4"
+
+
+def _expected(d: Path, n_rows: int | None, tmp: Path) -> dict[str, Any]:
+    """run_metrics of the first ``n_rows`` log rows, through the same JSON round trip."""
+    sc = parse_scenario(tomllib.loads((d / "scenario.toml").read_text(encoding="utf-8")))
+    rig = load_rig(d / "rig.toml")
+    man = read_json(d / "manifest.json")
+    res = read_log_csv(d / "log.csv", meta={"status": man["status"]})
+    if n_rows is not None:
+        res = SimResult(res.data[:n_rows], res.meta, res.channels)
+        sc = sc.with_duration(n_rows * rig.timing.Ts)  # what a partial run is analysed as
+    m = run_metrics(
+        res, steps=sc.steps, steady=sc.steady, scenario=sc.name,
+        controller=man["controller"], plant=man["plant"], u_max=rig.valve.u_max,
+    )  # fmt: skip
+    write_json(tmp / "expected.json", m)
+    out: dict[str, Any] = read_json(tmp / "expected.json")
+    return out
+
+
+def _without_run_keys(m: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in m.items() if k not in RUN_KEYS}
+
+
+def _assert_self_contained(html: str, n_figures: int) -> None:
+    assert '<meta name="viewport"' in html and "default-src 'none'" in html
+    refs = re.findall(r"""(?:src|href)\s*=\s*["']([^"']*)["']""", html)
+    assert all(r.startswith("data:image/png;base64,") or r.startswith("#") for r in refs)
+    assert not re.search(r"https?://", html)
+    assert html.count("<img ") == n_figures
+
+
+@pytest.fixture(scope="module")
+def sim_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("sim") / "run"
+    argv = ["simulate", "--scenario", "fig8a", "--controller", "proposed",
+            "--duration", DURATION, "--out", str(d)]  # fmt: skip
+    assert cli.main(argv) == 0
+    return d
+
+
+@pytest.fixture(scope="module")
+def tripped_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A ``run --backend sim --fast`` directory whose force limit trips (tests/test_rig_cli.py)."""
+    base = tmp_path_factory.mktemp("rigrun")
+    rigfile = base / "rig.toml"
+    rigfile.write_text("[safety]\nF_limit = 560.0\n")
+    d = base / "run"
+    argv = ["run", "--backend", "sim", "--scenario", "fig8a", "--controller", "proposed",
+            "--fast", "--rig", str(rigfile), "--duration", DURATION, "--out", str(d)]  # fmt: skip
+    assert cli.main(argv) == 2
+    assert read_json(d / "manifest.json")["status"] == "tripped: force_limit"
+    return d
+
+
+def _copy(src: Path, tmp_path: Path) -> Path:
+    d = tmp_path / "copy"
+    shutil.copytree(src, d)
+    return d
+
+
+def test_simulate_dir_metrics_equal_run_metrics_of_the_log(
+    sim_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    d = _copy(sim_dir, tmp_path)
+    assert cli.main(["report", str(d)]) == 0
+    got = read_json(d / "metrics.json")
+    assert _without_run_keys(got) == _expected(d, None, tmp_path)
+    assert got["partial"] is False and got["ended"] == "completed"
+    assert got["steady"]["e_x"]["n"] > 0  # the clipped window [3.5, 4] s is in the log
+    out = capsys.readouterr().out
+    assert "complete, ended: completed" in out and "[mm]" in out and "[N]" in out
+
+
+def test_simulate_dir_figure_and_self_contained_html(sim_dir: Path, tmp_path: Path) -> None:
+    d = _copy(sim_dir, tmp_path)
+    assert cli.main(["report", str(d)]) == 0
+    png = (d / "figure.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+    assert "<svg" in (d / "figure.svg").read_text(encoding="utf-8")[:2000]
+    html = (d / "report.html").read_text(encoding="utf-8")
+    _assert_self_contained(html, 1)
+    assert "fig8a" in html and "proposed" in html and "plant rig" in html
+    assert "Complete run" in html and "Timing" not in html
+    assert "position e_x [mm]" in html and "force e_f [N]" in html
+
+
+@pytest.mark.parametrize("cut", ["mid-line", "in-last-field"])
+def test_truncated_log_reports_a_partial_run(
+    sim_dir: Path, tmp_path: Path, cut: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    d = _copy(sim_dir, tmp_path)
+    lines = (d / "log.csv").read_text(encoding="utf-8").splitlines(keepends=True)
+    keep = 3600  # samples: ends inside the steady window [3.5, 4] s
+    half = lines[1 + keep]
+    # 'in-last-field' keeps every comma: the row parses, but its last number is cut.
+    half = half[: len(half) // 2] if cut == "mid-line" else half[:-4]
+    (d / "log.csv").write_text("".join(lines[: 1 + keep]) + half, encoding="utf-8")
+    assert cli.main(["report", str(d)]) == 0
+    got = read_json(d / "metrics.json")
+    assert got["samples"] == keep and got["partial"] is True
+    assert got["steady_windows"] == [[3.5, 3.6]]
+    assert _without_run_keys(got) == _expected(d, keep, tmp_path)
+    html = (d / "report.html").read_text(encoding="utf-8")
+    _assert_self_contained(html, 1)
+    assert "Partial run" in html and "the manifest records 4000 samples" in html
+    if cut == "in-last-field":
+        assert "cut short" in html
+    assert "PARTIAL" in capsys.readouterr().out
+
+
+def test_steady_window_beyond_the_end_is_skipped(sim_dir: Path, tmp_path: Path) -> None:
+    d = _copy(sim_dir, tmp_path)
+    lines = (d / "log.csv").read_text(encoding="utf-8").splitlines(keepends=True)
+    (d / "log.csv").write_text("".join(lines[:2001]), encoding="utf-8")  # 2 s of 4
+    assert cli.main(["report", str(d)]) == 0
+    got = read_json(d / "metrics.json")
+    assert got["steady_windows"] == [] and got["steady"]["e_f"]["n"] == 0
+    assert got["steady_windows_scenario"] == [[3.5, 4.0]]
+    html = (d / "report.html").read_text(encoding="utf-8")
+    assert "Skipped (beyond the end): [3.5, 4] s" in html
+
+
+def test_rig_run_with_a_trip_shows_timing_and_the_trip(
+    tripped_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    d = _copy(tripped_dir, tmp_path)
+    man = read_json(d / "manifest.json")
+    capsys.readouterr()
+    assert cli.main(["report", str(d)]) == 0
+    got = read_json(d / "metrics.json")
+    assert got["partial"] is True and got["ended"] == "tripped: force_limit"
+    assert got["samples"] == man["samples"] < got["samples_planned"] == 4000
+    assert _without_run_keys(got) == _expected(d, got["samples"], tmp_path)
+    html = (d / "report.html").read_text(encoding="utf-8")
+    _assert_self_contained(html, 1)
+    assert "back-end sim" in html and "Partial run" in html
+    assert 'id="timing"' in html and "lateness" in html and "Fake clock" in html
+    assert "Tripped: force_limit" in html and man["interlocks"]["trips"][0]["message"] in html
+    out = capsys.readouterr().out
+    assert "timing: lateness median" in out and "trip: interlock force_limit" in out
+
+
+def test_rig_run_killed_before_its_final_manifest(tripped_dir: Path, tmp_path: Path) -> None:
+    """A provisional manifest (status running, no timing): timing recomputed from the log."""
+    d = _copy(tripped_dir, tmp_path)
+    man = read_json(d / "manifest.json")
+    for k in ("timing", "interlocks", "ended", "samples"):
+        man.pop(k)
+    man["status"], man["backend"] = "running", "sim"
+    write_json(d / "manifest.json", man)
+    assert cli.main(["report", str(d)]) == 0
+    html = (d / "report.html").read_text(encoding="utf-8")
+    assert "manifest never finalised" in html and "recomputed from the log" in html
+    assert read_json(d / "metrics.json")["partial"] is True
+
+
+def test_existing_metrics_keys_are_kept(sim_dir: Path, tmp_path: Path) -> None:
+    """A run of a reproduce tree keeps its group and variant when reported on its own."""
+    d = _copy(sim_dir, tmp_path)
+    write_json(d / "metrics.json", {"group": "diagnostic", "samples": -1})
+    assert cli.main(["report", str(d)]) == 0
+    got = read_json(d / "metrics.json")
+    assert got["group"] == "diagnostic" and got["samples"] == 4000
+
+
+@pytest.mark.parametrize("content", ["empty", "log-only"])
+def test_not_a_run_directory_is_one_line_exit_2(tmp_path: Path, content: str) -> None:
+    d = tmp_path / "not-a-run"
+    d.mkdir()
+    if content == "log-only":
+        (d / "log.csv").write_text("t,F_ref\n0,0\n")
+    p = subprocess.run(
+        [sys.executable, "-m", "pneutrack", "report", str(d)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert p.returncode == 2
+    err = p.stderr.strip().splitlines()
+    assert len(err) == 1 and str(d) in err[0] and "Traceback" not in p.stderr
+    assert "not a run directory" in err[0]
+    assert not (d / "report.html").exists()
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.skipif(
+    CHROMIUM is None, reason="chromium is not installed (CI installs the Debian package)"
+)
+def test_run_report_displays_its_figure_offline_in_chromium(
+    tripped_dir: Path, tmp_path: Path
+) -> None:
+    d = _copy(tripped_dir, tmp_path)
+    assert cli.main(["report", str(d)]) == 0
+    cmd = [
+        str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--no-first-run", "--disable-extensions", f"--user-data-dir={tmp_path / 'profile'}",
+        "--proxy-server=http://127.0.0.1:9", "--proxy-bypass-list=<-loopback>",  # dead port
+        "--virtual-time-budget=10000", "--dump-dom", (d / "report.html").as_uri(),
+    ]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert 'data-images-total="1"' in out.stdout and 'data-images-ok="1"' in out.stdout
