@@ -99,7 +99,7 @@ def main() -> None:
             _report("sim", r)
         if args.only in (None, "udp"):
             server = subprocess.Popen(
-                [sys.executable, "-m", "pneutrack.commands.rig_server", "--port", "0"]
+                [sys.executable, "-m", "pneutrack", "rig-server", "--port", "0"]
                 + (["--rt-priority", str(args.rt_priority)] if args.rt_priority else []),
                 stdout=subprocess.PIPE,
                 text=True,

@@ -11,19 +11,14 @@ from pathlib import Path
 
 import pytest
 
-from pneutrack import cli
 from pneutrack.results import read_json, read_log_csv
 from pneutrack.rig.loop import LOOP_CHANNELS
 from pneutrack.sim import CHANNELS
 
-pytest.importorskip("pneutrack.scenarios")
-
 
 def cmd(name: str, *args: str) -> list[str]:
-    """`python -m pneutrack NAME` (or the command module while the CLI lacks it)."""
-    if name.replace("-", "_") in cli.COMMANDS:
-        return [sys.executable, "-m", "pneutrack", name, *args]
-    return [sys.executable, "-m", f"pneutrack.commands.{name.replace('-', '_')}", *args]
+    """`python -m pneutrack NAME ARGS`."""
+    return [sys.executable, "-m", "pneutrack", name, *args]
 
 
 def test_help_exits_zero() -> None:

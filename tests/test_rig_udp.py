@@ -14,7 +14,6 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from pneutrack import cli
 from pneutrack.design import build_controller
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
@@ -46,10 +45,8 @@ NO_LIMIT = {"ref_rate_x": 1e9, "ref_rate_F": 1e12}
 
 
 def server_cmd(*args: str) -> list[str]:
-    """`python -m pneutrack rig-server` (or the module itself while the CLI lacks it)."""
-    if "rig_server" in cli.COMMANDS:
-        return [sys.executable, "-m", "pneutrack", "rig-server", *args]
-    return [sys.executable, "-m", "pneutrack.commands.rig_server", *args]
+    """`python -m pneutrack rig-server ARGS`."""
+    return [sys.executable, "-m", "pneutrack", "rig-server", *args]
 
 
 class Server:

@@ -95,26 +95,3 @@ def run(args: argparse.Namespace) -> int:
         counts = ", ".join(f"{k} {v}" for k, v in server.counters.items())
         print(f"pneutrack rig-server: stopped ({counts})", file=sys.stderr, flush=True)
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m pneutrack.commands.rig_server ARGS``: the command without the dispatcher."""
-    import sys
-
-    from pneutrack.errors import PneutrackError
-
-    parser = argparse.ArgumentParser(prog="pneutrack rig-server", description=HELP)
-    add_arguments(parser)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(argv)
-    args.argv = ["pneutrack", NAME, *argv]
-    args.command = NAME
-    try:
-        return run(args)
-    except PneutrackError as exc:
-        print(f"pneutrack {NAME}: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())

@@ -237,29 +237,3 @@ def run(args: argparse.Namespace) -> int:
     msg = result.trip.describe() if result.trip is not None else result.status
     print(f"pneutrack {NAME}: error: {msg}", file=sys.stderr)
     return 2
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m pneutrack.commands.run ARGS``: the command without the dispatcher."""
-    import sys
-
-    from pneutrack.errors import PneutrackError
-
-    parser = argparse.ArgumentParser(prog="pneutrack run", description=HELP)
-    add_arguments(parser)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(argv)
-    args.argv = ["pneutrack", NAME, *argv]
-    args.command = NAME
-    try:
-        return run(args)
-    except PneutrackError as exc:
-        print(f"pneutrack {NAME}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"pneutrack {NAME}: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
