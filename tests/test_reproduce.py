@@ -149,9 +149,6 @@ def test_report_command_on_an_empty_directory_is_an_error(tmp_path: Path) -> Non
         report_cmd.run(_parse(report_cmd, [str(tmp_path)]))
 
 
-@pytest.mark.skipif(
-    "reproduce" not in cli.COMMANDS, reason="pneutrack.cli does not register 'reproduce' yet"
-)
 def test_cli_bad_scenario_is_one_line_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

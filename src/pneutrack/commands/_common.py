@@ -28,6 +28,14 @@ def non_negative_int(text: str) -> int:
     return v
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    v = non_negative_int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
+    return v
+
+
 def add_rig(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", metavar="FILE", default=None, help="TOML rig file (default: Table 1)")
 

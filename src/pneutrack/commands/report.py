@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pneutrack.commands._common import non_negative_int
+from pneutrack.commands._common import positive_int
 
 NAME = "report"
 HELP = (
@@ -20,13 +20,6 @@ HELP = (
     "simulate/run --out DIR') or of a 'pneutrack reproduce' output directory (with summary.md), "
     "from the logs on disk, without re-running"
 )
-
-
-def _jobs(text: str) -> int:
-    v = non_negative_int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
-    return v
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -37,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--jobs",
-        type=_jobs,
+        type=positive_int,
         default=None,
         metavar="N",
         help="worker processes for a reproduce tree (default min(2, CPUs))",

@@ -11,6 +11,7 @@ from pneutrack.commands._common import (
     load_rig_args,
     non_negative_int,
     positive_float,
+    positive_int,
 )
 
 NAME = "reproduce"
@@ -27,13 +28,6 @@ def _names(text: str) -> list[str]:
     return names
 
 
-def _jobs(text: str) -> int:
-    v = non_negative_int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be >= 1")
-    return v
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--out", metavar="DIR", default="pneutrack-out",
@@ -46,7 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--seed", type=non_negative_int, default=0, help="sensor-noise seed, every run (default 0)"
     )
     p.add_argument(
-        "--jobs", type=_jobs, default=None, metavar="N",
+        "--jobs", type=positive_int, default=None, metavar="N",
         help="worker processes (default min(2, CPUs))",
     )  # fmt: skip
     p.add_argument(
