@@ -8,7 +8,8 @@ Prints, for 10 s of the P loop (fig7a) on the virtual rig:
 - the JIT compile time (a fresh process with an empty numba cache);
 - simulated seconds per wall-clock second of the numba simulator (median of repeats) and of
   scipy.integrate.solve_ivp (RK45) driven one control sample at a time with the same
-  sensors, controller and compiled right-hand side, and their ratio.
+  sensors, controller and compiled right-hand side, and their ratio; again with viscous
+  friction only, where RK45 is not slowed down by the friction discontinuity.
 """
 
 from __future__ import annotations
@@ -151,6 +152,20 @@ def main() -> None:
     )
     ratio = (T / w_numba) / (T_ivp / w_ivp)
     print(f"ratio numba / solve_ivp (simulated s per wall s): {ratio:.0f}")
+    # The Coulomb and stiction terms make RK45 crawl near v = 0; the smooth (viscous-only)
+    # right-hand side is the kinder baseline, so its ratio is the conservative figure.
+    smooth = plant.with_viscous_friction_only()
+    w_ivp_s = solve_ivp_run(rig, smooth, ctrl, refs[:n_ivp], seed=0)
+    walls_s = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        simulate(smooth, ctrl, refs)
+        walls_s.append(time.perf_counter() - t0)
+    w_numba_s = statistics.median(walls_s)
+    print(
+        f"viscous friction only: numba {T / w_numba_s:.0f} x real time, solve_ivp "
+        f"{T_ivp / w_ivp_s:.1f} x real time, ratio {(T / w_numba_s) / (T_ivp / w_ivp_s):.0f}"
+    )
     print(
         f"\nJIT compile time of the simulator (fresh process, empty cache): {compile_time():.2f} s"
     )
