@@ -161,6 +161,48 @@ def _loop(
     return n, STATUS_OK
 
 
+@njit(cache=True)
+def _rig_read(
+    X: Array, pp: Array, sc: Array, nF: float, nx: float
+) -> tuple[float, float]:  # pragma: no cover
+    """A/D counts (F, x) of the rig now, with noise (nF, nx): the counts of :func:`measure`."""
+    cF = adc_counts(force(X, pp) + nF, sc[S_FMIN], sc[S_FLSB], sc[S_FTOP])
+    cx = adc_counts(X[0] + nx, sc[S_XMIN], sc[S_XLSB], sc[S_XTOP])
+    return cF, cx
+
+
+@njit(cache=True)
+def _rig_advance(
+    kind: int,
+    pp: Array,
+    X: Array,
+    mode: int,
+    sc: Array,
+    ca: float,
+    cb: float,
+    delay: int,
+    u_prev: Array,
+    ua: Array,
+    h: float,
+    nsub: int,
+    work: Array,
+) -> int:  # pragma: no cover - compiled
+    """Apply D/A counts (ca, cb) and integrate one sample; the arithmetic of ``_loop``."""
+    va = sc[S_DMIN] + sc[S_DLSB] * ca - sc[S_DCEN]
+    vb = sc[S_DMIN] + sc[S_DLSB] * cb - sc[S_DCEN]
+    if delay == 1:
+        ua[0] = u_prev[0]
+        ua[1] = u_prev[1]
+        u_prev[0] = va
+        u_prev[1] = vb
+    else:
+        ua[0] = va
+        ua[1] = vb
+    for _ in range(nsub):
+        mode = plant_step(kind, pp, X, ua, h, mode, work)
+    return mode
+
+
 @dataclass(frozen=True)
 class SensorModel:
     """Sensors and D/A of a plant: ``ideal`` (paper plant) or the rig's 12-bit converters.
@@ -354,30 +396,20 @@ class VirtualRig:
 
     def read(self) -> tuple[int, int]:
         """A/D counts (F, x) at the current sample."""
-        sc = self.sensors.vector
         nF, nx = self._noise[self.k]
-        F = force(self.X, self.plant.pp)
-        cF = adc_counts(F + nF, sc[S_FMIN], sc[S_FLSB], sc[S_FTOP])
-        cx = adc_counts(self.X[0] + nx, sc[S_XMIN], sc[S_XLSB], sc[S_XTOP])
+        cF, cx = _rig_read(self.X, self.plant.pp, self.sensors.vector, nF, nx)
         return int(cF), int(cx)
 
     def write(self, counts: tuple[int, int]) -> None:
         """Apply D/A counts (u_a, u_b) and advance one sample (zero-order hold)."""
         if self.k + 1 >= self._noise.shape[0]:
             raise ParameterError("virtual rig: ran past its pre-drawn noise sequence (n_samples)")
-        sc = self.sensors.vector
-        u_new = np.array([sc[S_DMIN] + sc[S_DLSB] * c - sc[S_DCEN] for c in counts])
-        if self.rig.timing.delay_samples == 1:
-            self._ua[:] = self._u_prev
-            self._u_prev = u_new
-        else:
-            self._ua[:] = u_new
-        nsub = self.rig.timing.substeps
-        h = self.rig.timing.Ts / nsub
-        for _ in range(nsub):
-            self.mode = plant_step(
-                self.plant.kind, self.plant.pp, self.X, self._ua, h, self.mode, self._work
-            )
+        tm = self.rig.timing
+        self.mode = _rig_advance(
+            self.plant.kind, self.plant.pp, self.X, self.mode, self.sensors.vector,
+            float(counts[0]), float(counts[1]), tm.delay_samples, self._u_prev, self._ua,
+            tm.Ts / tm.substeps, tm.substeps, self._work,
+        )  # fmt: skip
         self.k += 1
 
     def true_outputs(self) -> tuple[float, float]:
