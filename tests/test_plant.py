@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pneutrack.params import Rig
 from pneutrack.plant import (
@@ -148,3 +150,38 @@ def test_unknown_plant_is_refused(rig: Rig) -> None:
 
     with pytest.raises(ParameterError, match="unknown plant 'bench'"):
         make_plant(rig, "bench")
+
+
+@settings(max_examples=20, deadline=None, derandomize=True)
+@given(
+    kqa=st.floats(0.6, 1.6),
+    kqb=st.floats(0.6, 1.6),
+    kp0=st.floats(0.6, 1.6),
+    p10=st.floats(0.9, 1.05),
+    p20=st.floats(0.95, 1.05),
+    ps=st.floats(4.5e5, 6.5e5),
+)
+def test_rig_calibration_holds_over_random_valid_rigs(
+    kqa: float, kqb: float, kp0: float, p10: float, p20: float, ps: float
+) -> None:
+    """Property: for any such rig the equilibrium exists and every chamber's k_q, k_p0 is
+    within 10 % of the rig file's (the means exactly)."""
+    p = Rig().paper
+    rig = Rig().with_overrides(
+        paper={
+            "k_qa": p.k_qa * kqa,
+            "k_qb": p.k_qb * kqb,
+            "k_p0": p.k_p0 * kp0,
+            "P10": p.P10 * p10,
+            "P20": p.P20 * p20,
+        },
+        supply={"P_s": ps},
+    )
+    plant = make_plant(rig, "rig")
+    cal = plant.calibration
+    assert cal is not None
+    q = rig.paper
+    for ch, ref in (("a1", q.k_qa), ("a2", q.k_qa), ("b1", q.k_qb), ("b2", q.k_qb)):
+        assert abs(cal.k_q[ch] / ref - 1) < 0.10
+        assert abs(cal.k_p[ch] / q.k_p0 - 1) < 0.10
+    np.testing.assert_allclose(plant.force(plant.equilibrium.X), q.F0, rtol=0, atol=1e-8)
