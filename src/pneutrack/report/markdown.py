@@ -73,18 +73,23 @@ def metrics_rows(summary: dict[str, Any], groups: Sequence[str] = ("paper",)) ->
     return rows
 
 
-def text_table(summary: dict[str, Any], groups: Sequence[str] = ("paper",)) -> str:
-    """Fixed-width text table of :func:`metrics_rows` for a terminal."""
-    rows = [list(HEADER)] + metrics_rows(summary, groups)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(HEADER))]
+def format_text_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """Fixed-width text table: the first two columns left-aligned, the rest right-aligned."""
+    allr = [list(header), *[list(r) for r in rows]]
+    widths = [max(len(r[i]) for r in allr) for i in range(len(header))]
     lines = []
-    for k, r in enumerate(rows):
+    for k, r in enumerate(allr):
         lines.append(
             "  ".join(c.rjust(widths[i]) if i > 1 else c.ljust(widths[i]) for i, c in enumerate(r))
         )
         if k == 0:
             lines.append("  ".join("-" * w for w in widths))
     return "\n".join(lines)
+
+
+def text_table(summary: dict[str, Any], groups: Sequence[str] = ("paper",)) -> str:
+    """Fixed-width text table of :func:`metrics_rows` for a terminal."""
+    return format_text_table(HEADER, metrics_rows(summary, groups))
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:

@@ -34,17 +34,17 @@ imported inside :func:`rebuild_run`.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pneutrack.errors import ParameterError, ScenarioError
+from pneutrack.errors import ParameterError
 from pneutrack.params import Rig, load_rig
 from pneutrack.report.html import _CSP, _CSS, _SCRIPT, _e, _img, _table
+from pneutrack.report.markdown import format_text_table
 from pneutrack.results import atomic_write_text, read_json, read_log_csv, write_json
-from pneutrack.scenarios import Scenario, parse_scenario
+from pneutrack.scenarios import Scenario, load_scenario
 from pneutrack.sim import SimResult
 
 __all__ = [
@@ -143,16 +143,9 @@ class RunDir:
 
 
 def _read_scenario(path: Path) -> Scenario:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ParameterError(f"{str(path)!r} not found: the run directory is incomplete") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"{str(path)!r} cannot be read: {exc}") from None
-    try:
-        return parse_scenario(tomllib.loads(text), str(path))
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+    if not path.exists():
+        raise ParameterError(f"{str(path)!r} not found: the run directory is incomplete")
+    return load_scenario(path)
 
 
 def _read_log(path: Path, status: str) -> tuple[SimResult, bool]:
@@ -441,19 +434,6 @@ def timing_rows(tm: dict[str, Any]) -> list[list[str]]:
     return rows
 
 
-def _text_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    allr = [list(header), *[list(r) for r in rows]]
-    widths = [max(len(r[i]) for r in allr) for i in range(len(header))]
-    lines = []
-    for k, r in enumerate(allr):
-        lines.append(
-            "  ".join(c.rjust(widths[i]) if i > 1 else c.ljust(widths[i]) for i, c in enumerate(r))
-        )
-        if k == 0:
-            lines.append("  ".join("-" * w for w in widths))
-    return "\n".join(lines)
-
-
 def _ending_line(s: dict[str, Any]) -> str:
     state = "PARTIAL" if s["partial"] else "complete"
     return (
@@ -491,10 +471,10 @@ def text_summary(s: dict[str, Any]) -> str:
         f"{_title(s)} / {s['controller']} / {_where(s)}: {_ending_line(s)}",
         *[f"  partial: {r}" for r in s["partial_reasons"]],
         "",
-        _text_table(METRIC_HEADER, metric_rows(m)),
+        format_text_table(METRIC_HEADER, metric_rows(m)),
     ]
     if m["steps"]:
-        lines += ["", _text_table(STEP_HEADER, step_rows(m))]
+        lines += ["", format_text_table(STEP_HEADER, step_rows(m))]
     lines += ["", _saturation(m, s["u_max"])]
     if s["steady_skipped"]:
         lines.append("steady windows beyond the end, skipped: " + _windows(s["steady_skipped"]))
