@@ -130,12 +130,16 @@ def main() -> None:
     )
 
     reps = 5 if args.quick else 15
-    walls = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        simulate(plant, ctrl, refs)
-        walls.append(time.perf_counter() - t0)
-    w_numba = statistics.median(walls)
+
+    def median_wall(p) -> float:  # type: ignore[no-untyped-def]
+        walls = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            simulate(p, ctrl, refs)
+            walls.append(time.perf_counter() - t0)
+        return statistics.median(walls)
+
+    w_numba = median_wall(plant)
     print(
         f"\nnumba simulator, {T:.0f} s, substeps {rig.timing.substeps}: "
         f"median wall {w_numba * 1e3:.1f} ms"
@@ -156,12 +160,7 @@ def main() -> None:
     # right-hand side is the kinder baseline, so its ratio is the conservative figure.
     smooth = plant.with_viscous_friction_only()
     w_ivp_s = solve_ivp_run(rig, smooth, ctrl, refs[:n_ivp], seed=0)
-    walls_s = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        simulate(smooth, ctrl, refs)
-        walls_s.append(time.perf_counter() - t0)
-    w_numba_s = statistics.median(walls_s)
+    w_numba_s = median_wall(smooth)
     print(
         f"viscous friction only: numba {T / w_numba_s:.0f} x real time, solve_ivp "
         f"{T_ivp / w_ivp_s:.1f} x real time, ratio {(T / w_numba_s) / (T_ivp / w_ivp_s):.0f}"
