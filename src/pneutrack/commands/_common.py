@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import argparse
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pneutrack.params import Rig
+    from pneutrack.scenarios import Scenario
 
 
 def positive_float(text: str) -> float:
@@ -85,7 +90,18 @@ def add_design_overrides(p: argparse.ArgumentParser) -> None:
     )
 
 
-def load_rig_args(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+def load_scenario_args(args: argparse.Namespace, rig: Rig) -> Scenario:
+    """The scenario of ``--scenario``, cut to ``--duration`` if given, checked against ``rig``."""
+    from pneutrack.scenarios import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    if getattr(args, "duration", None) is not None:
+        scenario = scenario.with_duration(args.duration)
+    scenario.check(rig)
+    return scenario
+
+
+def load_rig_args(args: argparse.Namespace) -> Rig:
     """The rig of ``--rig`` with any ``--K-PF/--K-PX/--omega-f`` overrides applied."""
     from pneutrack.params import load_rig
 

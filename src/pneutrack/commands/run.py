@@ -137,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from pneutrack.commands._common import load_rig_args
+    from pneutrack.commands._common import load_rig_args, load_scenario_args
     from pneutrack.design import build_controller
     from pneutrack.errors import ParameterError
     from pneutrack.params import rig_to_toml
@@ -145,13 +145,9 @@ def run(args: argparse.Namespace) -> int:
     from pneutrack.rig.clock import FakeClock, MonotonicClock, request_realtime_priority
     from pneutrack.rig.log import ChunkedLog, RunRecorder
     from pneutrack.rig.loop import LOOP_CHANNELS, run_loop
-    from pneutrack.scenarios import load_scenario
 
     rig = load_rig_args(args)
-    scenario = load_scenario(args.scenario)
-    if args.duration is not None:
-        scenario = scenario.with_duration(args.duration)
-    scenario.check(rig)
+    scenario = load_scenario_args(args, rig)
     refs = scenario.references(rig)
     if args.chunk < 1:
         raise ParameterError("--chunk must be >= 1")

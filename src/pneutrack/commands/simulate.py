@@ -10,6 +10,7 @@ from pneutrack.commands._common import (
     add_plant,
     add_rig,
     load_rig_args,
+    load_scenario_args,
     non_negative_int,
     positive_float,
 )
@@ -40,14 +41,10 @@ def run(args: argparse.Namespace) -> int:
     from pneutrack.errors import SimulationDiverged
     from pneutrack.plant import make_plant
     from pneutrack.results import save_run
-    from pneutrack.scenarios import load_scenario
     from pneutrack.sim import simulate
 
     rig = load_rig_args(args)
-    scenario = load_scenario(args.scenario)
-    if args.duration is not None:
-        scenario = scenario.with_duration(args.duration)
-    scenario.check(rig)
+    scenario = load_scenario_args(args, rig)
     plant = make_plant(rig, args.plant)
     ctrl = build_controller(rig, args.controller, method=args.method, anti_windup=args.anti_windup)
     extra = {"scenario": scenario.name, "duration": scenario.duration, "ended": "completed"}
