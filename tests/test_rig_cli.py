@@ -130,8 +130,13 @@ def test_ctrl_c_leaves_valves_centred_and_log_readable(tmp_path: Path) -> None:
 
 
 def test_run_against_rig_server_process(tmp_path: Path) -> None:
+    # Server watchdog 0.5 s, not 20 ms: on a shared machine the client can stall longer than
+    # 20 ms (the 20 ms watchdog is tested in tests/test_rig_udp.py).
     srv = subprocess.Popen(
-        cmd("rig-server", "--port", "0"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        cmd("rig-server", "--port", "0", "--watchdog-ms", "500"),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         assert srv.stdout is not None

@@ -76,7 +76,22 @@ class Server:
 
 @pytest.fixture()
 def server() -> Iterator[Server]:
+    """A rig server with the 20 ms command watchdog of the issue."""
     s = Server("--seed", "3")
+    yield s
+    s.stop()
+
+
+@pytest.fixture()
+def relaxed_server() -> Iterator[Server]:
+    """A rig server whose watchdog tolerates a client descheduled for up to 0.5 s.
+
+    For the loop tests: on a shared test machine the client process can stall for more
+    than 20 ms, which would trip the server's watchdog and end the run early. The 20 ms
+    watchdog itself is tested by test_server_watchdog_centres_latches_and_refuses_until_reset
+    and test_server_process_watchdog_on_wall_time.
+    """
+    s = Server("--seed", "3", "--watchdog-ms", "500")
     yield s
     s.stop()
 
@@ -262,14 +277,16 @@ def test_server_process_watchdog_on_wall_time(server: Server) -> None:
         s.close()
 
 
-def test_loop_against_server_process_tracks_fig8a_like_in_process(server: Server) -> None:
+def test_loop_against_server_process_tracks_fig8a_like_in_process(relaxed_server: Server) -> None:
     """Lockstep on a fake client clock: with no frame lost the run equals simulate()."""
     rig = Rig().with_overrides(safety=NO_LIMIT)
     plant = make_plant(rig, "rig")
     ctrl = build_controller(rig, "proposed")
     refs = fig8a_refs(rig)
     ref = simulate(plant, ctrl, refs, seed=3)
-    be = UdpBackend("127.0.0.1", server.port, rig, timeout=0.2)  # generous: a loaded machine
+    be = UdpBackend(
+        "127.0.0.1", relaxed_server.port, rig, timeout=0.2
+    )  # generous: a loaded machine
     res = run_loop(be, ctrl, refs, rig=rig, clock=FakeClock())
     assert res.status == "completed"
     cnt = res.backend["counters"]
@@ -284,11 +301,11 @@ def test_loop_against_server_process_tracks_fig8a_like_in_process(server: Server
     assert e_udp[1] == pytest.approx(e_ref[1], rel=0.05, abs=5e-5)
 
 
-def test_loop_against_server_process_in_real_time(server: Server) -> None:
+def test_loop_against_server_process_in_real_time(relaxed_server: Server) -> None:
     """Two seconds on the wall clock at 1 kHz (watchdog relaxed: the test machine is shared)."""
     rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
     refs = step_refs(rig, 2000, 500)
-    be = UdpBackend("127.0.0.1", server.port, rig, timeout=0.5e-3, max_missed=50)
+    be = UdpBackend("127.0.0.1", relaxed_server.port, rig, timeout=0.5e-3, max_missed=50)
     res = run_loop(be, build_controller(rig, "p"), refs, rig=rig, clock=MonotonicClock())
     assert res.status == "completed", res.status
     assert res.timing["clock"] == "real"
@@ -296,17 +313,17 @@ def test_loop_against_server_process_in_real_time(server: Server) -> None:
 
 
 def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
-    server: Server, tmp_path
+    relaxed_server: Server, tmp_path
 ) -> None:  # type: ignore[no-untyped-def]
     rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
     refs = step_refs(rig, 5000, 100)
-    be = UdpBackend("127.0.0.1", server.port, rig, timeout=0.5e-3)
+    be = UdpBackend("127.0.0.1", relaxed_server.port, rig, timeout=0.5e-3)
     killed: dict[str, float] = {}
 
     def kill(k: int) -> None:
         if k == 500:
-            os.kill(server.proc.pid, signal.SIGKILL)
-            server.proc.wait(timeout=5)
+            os.kill(relaxed_server.proc.pid, signal.SIGKILL)
+            relaxed_server.proc.wait(timeout=5)
             killed["t"] = time.perf_counter()
 
     log = ChunkedLog(tmp_path / "log.csv", LOOP_CHANNELS, chunk=100)
