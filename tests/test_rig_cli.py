@@ -95,8 +95,22 @@ def test_run_trip_exits_2_with_the_interlock_in_the_manifest(tmp_path: Path) -> 
 
 def test_ctrl_c_leaves_valves_centred_and_log_readable(tmp_path: Path) -> None:
     out = tmp_path / "run"
+    # A real-time run on a shared machine can miss 10 deadlines in a row; the watchdog is
+    # not what this test is about (tests/test_rig_safety.py tests it), so relax it here.
+    rigfile = tmp_path / "rig.toml"
+    rigfile.write_text("[safety]\nwatchdog_missed = 100000\n")
     proc = subprocess.Popen(
-        cmd("run", "--scenario", "fig8a", "--duration", "30", "--out", str(out)),
+        cmd(
+            "run",
+            "--scenario",
+            "fig8a",
+            "--duration",
+            "30",
+            "--rig",
+            str(rigfile),
+            "--out",
+            str(out),
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

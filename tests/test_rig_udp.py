@@ -317,7 +317,9 @@ def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
 ) -> None:  # type: ignore[no-untyped-def]
     rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
     refs = step_refs(rig, 5000, 100)
-    be = UdpBackend("127.0.0.1", relaxed_server.port, rig, timeout=0.5e-3)
+    # 40 consecutive silent samples (~40 ms at 1 kHz) declare the server dead: inside the
+    # 50 ms the issue allows, and a loaded machine must stall the server that long to fake it.
+    be = UdpBackend("127.0.0.1", relaxed_server.port, rig, timeout=0.5e-3, max_missed=40)
     killed: dict[str, float] = {}
 
     def kill(k: int) -> None:
