@@ -348,8 +348,10 @@ def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
     assert be.command_counts == (c, c)
     assert any(e["event"].startswith("safe_state") for e in be.events)
     back = read_log_csv(tmp_path / "log.csv")
-    assert 500 <= len(back) <= len(res)
-    np.testing.assert_array_equal(back.data, res.data[: len(back)])
+    # Every served sample is on disk, up to and past the kill at sample 500 (a loaded
+    # machine may skip deadlines, so count by time, not rows).
+    assert len(back) == len(res) and back.t[-1] >= 0.5
+    np.testing.assert_array_equal(back.data, res.data)
 
 
 def test_lossy_link_is_counted_and_the_loop_stays_stable() -> None:
