@@ -519,6 +519,24 @@ class Rig:
         return {name: asdict(getattr(self, name)) for name in _TABLES}
 
 
+def read_toml(path: str | Path, label: str, error: type[Exception]) -> dict[str, Any]:
+    """Parse a TOML file; a missing, unreadable or malformed file raises ``error``.
+
+    Messages read "<label> 'PATH' not found / cannot be read: ... / is not valid TOML: ...".
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{label} {str(p)!r} not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{label} {str(p)!r} cannot be read: {exc}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{label} {str(p)!r} is not valid TOML: {exc}") from None
+
+
 def load_rig(path: str | Path | None) -> Rig:
     """Read a TOML rig file on top of the defaults (``None`` gives the defaults).
 
@@ -530,16 +548,7 @@ def load_rig(path: str | Path | None) -> Rig:
     if path is None:
         return Rig()
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ParameterError(f"rig file {str(p)!r} not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"rig file {str(p)!r} cannot be read: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"rig file {str(p)!r} is not valid TOML: {exc}") from None
+    data = read_toml(p, "rig file", ParameterError)
     try:
         return Rig.from_mapping(data)
     except ParameterError as exc:

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack.errors import ScenarioError
-from pneutrack.params import Rig
+from pneutrack.params import Rig, read_toml
 
 __all__ = ["SCENARIOS", "Scenario", "Step", "Sine", "load_scenario", "parse_scenario"]
 
@@ -299,6 +299,7 @@ def load_scenario(name_or_path: str | Path, rig: Rig | None = None) -> Scenario:
             .joinpath("data", "scenarios", f"{key}.toml")
             .read_text("utf-8")
         )
+        data = tomllib.loads(text)  # shipped with the package, valid by its own tests
         source = f"builtin:{key}"
     else:
         p = Path(key)
@@ -306,17 +307,8 @@ def load_scenario(name_or_path: str | Path, rig: Rig | None = None) -> Scenario:
             raise ScenarioError(
                 f"unknown scenario {key!r}: allowed {', '.join(SCENARIOS)} or a .toml file"
             )
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ScenarioError(f"scenario file {key!r} not found") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ScenarioError(f"scenario file {key!r} cannot be read: {exc}") from None
+        data = read_toml(p, "scenario file", ScenarioError)
         source = str(p)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario file {key!r} is not valid TOML: {exc}") from None
     sc = parse_scenario(data, source)
     if rig is not None:
         sc.check(rig)

@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from pneutrack.errors import ParameterError
-    from pneutrack.report.markdown import VERDICT_MARK, text_table
+    from pneutrack.report.markdown import text_summary
     from pneutrack.report.run_report import is_run_dir
     from pneutrack.reproduce import default_jobs, rebuild
 
@@ -88,10 +88,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     jobs = args.jobs if args.jobs is not None else default_jobs()
     summary = rebuild(args.dir, jobs=jobs, figures=args.figures, recompute=args.recompute)
-    print(text_table(summary))
-    print()
-    for c in summary["claims"]:
-        print(f"{VERDICT_MARK.get(c['verdict'], c['verdict']):<16s} {c['claim']}")
+    print(text_summary(summary))
     print(
         f"\nrebuilt {len(summary['runs'])} runs in {time.perf_counter() - t0:.1f} s -> "
         f"{args.dir}/report.html",

@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
     import time
 
-    from pneutrack.report.markdown import VERDICT_MARK, text_table
+    from pneutrack.report.markdown import text_summary
     from pneutrack.reproduce import RunOutcome, default_jobs, plan, reproduce
 
     rig = load_rig_args(args)
@@ -99,10 +99,7 @@ def run(args: argparse.Namespace) -> int:
         controllers=args.controllers, duration=args.duration, command=args.argv, progress=progress,
     )  # fmt: skip
     wall = time.perf_counter() - t0
-    print(text_table(summary))
-    print()
-    for c in summary["claims"]:
-        print(f"{VERDICT_MARK.get(c['verdict'], c['verdict']):<16s} {c['claim']}")
+    print(text_summary(summary))
     print(
         f"\n{len(summary['runs'])} runs in {wall:.1f} s -> {args.out}/report.html, "
         f"{args.out}/summary.md, {args.out}/metrics.json",

@@ -11,7 +11,14 @@ from typing import Any
 
 from pneutrack.results import atomic_write_text
 
-__all__ = ["metrics_rows", "text_table", "markdown", "write_markdown", "VERDICT_MARK"]
+__all__ = [
+    "metrics_rows",
+    "text_table",
+    "text_summary",
+    "markdown",
+    "write_markdown",
+    "VERDICT_MARK",
+]
 
 VERDICT_MARK = {
     "agrees": "✔ agrees",
@@ -90,6 +97,15 @@ def format_text_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> s
 def text_table(summary: dict[str, Any], groups: Sequence[str] = ("paper",)) -> str:
     """Fixed-width text table of :func:`metrics_rows` for a terminal."""
     return format_text_table(HEADER, metrics_rows(summary, groups))
+
+
+def text_summary(summary: dict[str, Any]) -> str:
+    """What ``reproduce`` and ``report`` print: the metrics table, then one line per claim."""
+    claims = [
+        f"{VERDICT_MARK.get(c['verdict'], c['verdict']):<16s} {c['claim']}"
+        for c in summary["claims"]
+    ]
+    return "\n".join([text_table(summary), "", *claims])
 
 
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
