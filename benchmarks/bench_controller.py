@@ -22,8 +22,7 @@ import numba
 import numpy as np
 from numba import njit
 
-from pneutrack.design import build_controller
-from pneutrack.discrete import _controller_step_generic, controller_step
+from pneutrack.discrete import _controller_step_generic, build_controller, controller_step
 from pneutrack.params import Rig
 
 REPEATS = 200

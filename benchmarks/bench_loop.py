@@ -30,12 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pneutrack.design import build_controller
+from pneutrack._types import LOOP_CHANNELS
+from pneutrack.discrete import build_controller
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
 from pneutrack.rig.clock import MonotonicClock, request_realtime_priority
 from pneutrack.rig.log import ChunkedLog
-from pneutrack.rig.loop import LOOP_CHANNELS, LoopResult, run_loop
+from pneutrack.rig.loop import LoopResult, run_loop
 from pneutrack.rig.sim import SimBackend
 from pneutrack.rig.udp import UdpBackend
 

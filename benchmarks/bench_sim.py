@@ -80,7 +80,7 @@ def compile_time() -> float:
         "import time\n"
         "t0 = time.perf_counter()\n"
         "from pneutrack.params import Rig\nfrom pneutrack.plant import make_plant\n"
-        "from pneutrack.design import build_controller\n"
+        "from pneutrack.discrete import build_controller\n"
         "from pneutrack.scenarios import load_scenario\n"
         "from pneutrack.sim import simulate\n"
         "r = Rig(); p = make_plant(r, 'rig'); c = build_controller(r, 'p')\n"
@@ -103,7 +103,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer repeats, 1 s of solve_ivp")
     args = ap.parse_args()
 
-    from pneutrack.design import build_controller
+    from pneutrack.discrete import build_controller
     from pneutrack.params import Rig
     from pneutrack.plant import make_plant
     from pneutrack.scenarios import load_scenario

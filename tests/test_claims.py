@@ -23,10 +23,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pneutrack.design import build_controller
+from pneutrack.design import design
+from pneutrack.discrete import build_controller
+from pneutrack.loops import linear_summary
 from pneutrack.metrics import (
     interaction_metrics,
-    linear_summary,
     normalized_step_response,
     run_metrics,
 )
@@ -34,8 +35,9 @@ from pneutrack.params import Rig
 from pneutrack.plant import Plant
 from pneutrack.report.claims import evaluate_claims, pooled_stats
 from pneutrack.reproduce import interaction_scenarios
+from pneutrack.results import SimResult
 from pneutrack.scenarios import Step, load_scenario
-from pneutrack.sim import SimResult, simulate
+from pneutrack.sim import simulate
 
 DISTINCT = ("fig7a", "fig7b", "fig9a", "fig9b", "fig10a", "fig10b")  # fig8x = fig7x references
 
@@ -101,10 +103,10 @@ def test_interaction_single_channel_runs(rig: Rig, rig_plant: Plant, controller:
 def test_linear_loops_decouple_exactly(rig: Rig) -> None:
     """Eq. (19) for the model: with H(s) the cross responses vanish to round-off."""
     for name in ("noninteracting", "proposed"):
-        lin = linear_summary(rig, name)
-        assert lin["x_per_F"] < 1e-15 and lin["F_per_x"] < 1e-9
-    lin = linear_summary(rig, "p")
-    assert lin["x_per_F"] > 1e-5 and lin["F_per_x"] > 1e3
+        lin = linear_summary(design(rig), name)
+        assert lin.x_per_F < 1e-15 and lin.F_per_x < 1e-9
+    lin = linear_summary(design(rig), "p")
+    assert lin.x_per_F > 1e-5 and lin.F_per_x > 1e3
 
 
 @pytest.mark.parametrize("scenario", DISTINCT)
@@ -135,11 +137,11 @@ def test_proposed_step_errors_not_smaller_finding(rig: Rig, rig_plant: Plant) ->
     *larger* than P's."""
     _, mp = run(rig_plant, rig, "p", "fig8a")
     _, mq = run(rig_plant, rig, "proposed", "fig8a")
-    lin = linear_summary(rig, "proposed")
-    assert lin["overshoot_F_pct"] == pytest.approx(20.1, abs=0.5)
-    assert lin["overshoot_x_pct"] == pytest.approx(57.8, abs=0.5)
+    lin = linear_summary(design(rig), "proposed")
+    assert lin.overshoot_F_pct == pytest.approx(20.1, abs=0.5)
+    assert lin.overshoot_x_pct == pytest.approx(57.8, abs=0.5)
     os = {s["channel"]: s["overshoot_pct"] for s in mq["steps"]}
-    assert os["F"] > lin["overshoot_F_pct"] and os["x"] > lin["overshoot_x_pct"]
+    assert os["F"] > lin.overshoot_F_pct and os["x"] > lin.overshoot_x_pct
     assert mq["saturation"]["u_b"] > 0.01
     assert mq["whole"]["e_x"]["rms"] > mp["whole"]["e_x"]["rms"]
 

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from pneutrack._types import CHANNELS
 from pneutrack.cli import main
-from pneutrack.sim import CHANNELS
 
 
 def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:

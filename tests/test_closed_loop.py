@@ -11,11 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pneutrack.design import build_controller
+from pneutrack.discrete import build_controller
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
+from pneutrack.results import SimResult
 from pneutrack.scenarios import load_scenario
-from pneutrack.sim import SimResult, simulate
+from pneutrack.sim import simulate
 
 
 def _run(

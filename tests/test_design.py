@@ -18,25 +18,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pneutrack.design import (
-    CONTROLLERS,
-    Design,
-    build_controller,
-    closed_loop,
-    closed_loop_check,
-    continuous_controller,
-    describe_design,
-    design,
-    eval_diag,
-    eval_matrix,
-    export_design,
-    plant_ss,
-    realization_report,
-    realize,
-    sampled_closed_loop,
-)
+from pneutrack._types import CONTROLLERS
+from pneutrack.commands.design import describe_design
+from pneutrack.design import Design, continuous_controller, design, realization_report, realize
+from pneutrack.discrete import build_controller, export_design
 from pneutrack.errors import DesignError
-from pneutrack.linear import H_eval, H_tf, linearize
+from pneutrack.linear import H_eval, H_tf, linearize, plant_ss
+from pneutrack.loops import closed_loop, closed_loop_check, sampled_closed_loop
+from pneutrack.lti import eval_diag, eval_matrix
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
 
@@ -262,12 +251,12 @@ def test_plant_ss_is_Eq11() -> None:
 
 @pytest.mark.parametrize(("name", "order"), [("p", 0), ("noninteracting", 3), ("proposed", 11)])
 def test_realization_orders_are_minimal(name: str, order: int) -> None:
-    rep = realization_report(TABLE1, name)
-    assert rep["order"] == order
-    assert rep["minimal"]
+    rep = realization_report(design(TABLE1), name)
+    assert rep.order == order
+    assert rep.minimal
     if order:
         # python-control's minimal realization (slycot) finds nothing to remove.
-        sysc = continuous_controller(TABLE1, name)
+        sysc = continuous_controller(design(TABLE1), name)
         assert control.minreal(sysc, verbose=False).nstates == order
 
 
@@ -283,7 +272,7 @@ def test_realization_matches_transfer_functions(name: str) -> None:
 
 
 def test_p_controller_is_static_gains() -> None:
-    r = realize(TABLE1, "p")
+    r = realize(design(TABLE1), "p")
     dp = TABLE1.design
     D = np.array([[dp.K_PF, 0, -dp.K_PF, 0], [0, dp.K_PX, 0, -dp.K_PX]])
     np.testing.assert_allclose(r.D, D, rtol=1e-15, atol=0)
@@ -293,9 +282,9 @@ def test_p_controller_is_static_gains() -> None:
 @given(rigs())
 @PROPERTY
 def test_realization_orders_random(rig: Rig) -> None:
-    assert realization_report(rig, "proposed")["minimal"]
-    assert realize(rig, "proposed").order == 11
-    assert realize(rig, "noninteracting").order == 3
+    assert realization_report(design(rig), "proposed").minimal
+    assert realize(design(rig), "proposed").order == 11
+    assert realize(design(rig), "noninteracting").order == 3
 
 
 # ----------------------------------------------------------------------------------------
@@ -326,12 +315,12 @@ def test_closed_loop_random(rig: Rig) -> None:
 def test_p_controller_refused_exactly_when_unstable(rig: Rig) -> None:
     """The P baseline is not stable for every valid rig (e.g. halved P10, P20 lower K_E
     and the damping of the x loop): closed_loop_check must refuse exactly those."""
-    stable = bool(np.max(closed_loop(rig, "p").poles.real) < 0.0)
+    stable = bool(np.max(closed_loop(design(rig), "p").poles.real) < 0.0)
     if stable:
-        assert closed_loop_check(rig, "p").max_real_pole < 0.0
+        assert closed_loop_check(design(rig), "p").max_real_pole < 0.0
     else:
         with pytest.raises(DesignError, match="not internally stable"):
-            closed_loop_check(rig, "p")
+            closed_loop_check(design(rig), "p")
 
 
 def test_closed_loop_poles_table1() -> None:
@@ -353,7 +342,7 @@ def test_closed_loop_with_python_control_interconnect() -> None:
     d = design(TABLE1)
     plant = control.ss(H_tf(TABLE1.paper), inputs=["u_a", "u_b"], outputs=["F", "x"], name="H")
     for name, ref in (("noninteracting", d.Hm), ("proposed", d.H_YR)):
-        ctrl = continuous_controller(TABLE1, name)
+        ctrl = continuous_controller(design(TABLE1), name)
         cl = control.interconnect(
             [plant, ctrl], inplist=["F_ref", "x_ref"], outlist=["F", "x"], name="cl"
         )
@@ -388,7 +377,7 @@ def test_closed_loop_with_physical_linearization() -> None:
     """
     lin = linearize(make_plant(TABLE1, "paper"))
     for name in CONTROLLERS:
-        r = realize(TABLE1, name)
+        r = realize(design(TABLE1), name)
         Dy, Cc = r.D[:, 2:], r.C
         A = np.block([[lin.A + lin.B @ Dy @ lin.C, lin.B @ Cc], [r.B[:, 2:] @ lin.C, r.A]])
         assert np.all(np.linalg.eigvals(A).real < 0), name
@@ -411,25 +400,27 @@ def test_closed_loop_with_physical_linearization() -> None:
 @pytest.mark.parametrize("method", ["tustin", "zoh"])
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_sampled_closed_loop_stable(name: str, method: str) -> None:
-    chk = closed_loop_check(TABLE1, name, method=method)
+    chk = closed_loop_check(design(TABLE1), name, method=method)
     assert chk.spectral_radius < 1.0
     assert chk.max_real_pole < 0.0
     # 1 kHz against poles below ~300 rad/s: a few percent of the step peak at most.
     assert chk.step_mismatch < 0.05
-    sl = sampled_closed_loop(TABLE1, name, method=method)
+    sl = sampled_closed_loop(design(TABLE1), name, method=method)
     assert np.all(np.abs(sl.poles) < 1.0)
 
 
 def test_sampled_closed_loop_with_one_sample_delay() -> None:
     rig = TABLE1.with_overrides(timing={"delay_samples": 1})
     for name in CONTROLLERS:
-        chk = closed_loop_check(rig, name)
+        chk = closed_loop_check(design(rig), name)
         assert chk.spectral_radius < 1.0
 
 
 def test_sampled_loop_converges_to_continuous_as_Ts_shrinks() -> None:
     errs = [
-        closed_loop_check(TABLE1.with_overrides(timing={"Ts": Ts}), "proposed").step_mismatch
+        closed_loop_check(
+            design(TABLE1.with_overrides(timing={"Ts": Ts})), "proposed"
+        ).step_mismatch
         for Ts in (2e-3, 1e-3, 5e-4)
     ]
     assert errs[0] > errs[1] > errs[2]
@@ -440,7 +431,7 @@ def test_tustin_is_the_bilinear_map() -> None:
     Ts = TABLE1.timing.Ts
     for name in ("noninteracting", "proposed"):
         ctrl = build_controller(TABLE1, name, method="tustin")
-        r = realize(TABLE1, name)
+        r = realize(design(TABLE1), name)
         w = np.logspace(-1, np.log10(0.9 * np.pi / Ts), 60)
         z = np.exp(1j * w * Ts)
         n = ctrl.order
@@ -456,7 +447,7 @@ def test_zoh_matches_continuous_step_at_samples() -> None:
     Ts = TABLE1.timing.Ts
     for name in ("noninteracting", "proposed"):
         ctrl = build_controller(TABLE1, name, method="zoh")
-        sysc = continuous_controller(TABLE1, name)
+        sysc = continuous_controller(design(TABLE1), name)
         T = np.arange(400) * Ts
         for j in range(4):
             yc = control.forced_response(
@@ -512,17 +503,23 @@ def test_too_slow_sampling_is_refused() -> None:
 
 def test_internal_instability_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
     """A plant that is not the one designed for makes the loop unstable: refused."""
-    import pneutrack.design as dmod
+    import pneutrack.loops as lmod
 
-    real = dmod.plant_ss
+    real = lmod.plant_ss
 
     def wrong_sign(p: Any) -> Any:
         A, B, C = real(p)
         return A, -B, C
 
-    monkeypatch.setattr(dmod, "plant_ss", wrong_sign)
-    with pytest.raises(DesignError, match="not internally stable"):
-        design(TABLE1)
+    monkeypatch.setattr(lmod, "plant_ss", wrong_sign)
+    lmod.closed_loop_check.cache_clear()  # the check is cached per design
+    try:
+        with pytest.raises(DesignError, match="not internally stable"):
+            closed_loop_check(design(TABLE1), "proposed")
+        with pytest.raises(DesignError, match="not internally stable"):
+            build_controller(TABLE1, "noninteracting")
+    finally:
+        lmod.closed_loop_check.cache_clear()
 
 
 # ----------------------------------------------------------------------------------------

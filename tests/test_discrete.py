@@ -12,14 +12,16 @@ import pytest
 from numba import njit
 from scipy.signal import cont2discrete
 
-from pneutrack.design import CONTROLLERS, build_controller, plant_ss
+from pneutrack._types import CONTROLLERS
 from pneutrack.discrete import (
     StateSpaceController,
     _controller_step_generic,
     anti_windup_gain,
+    build_controller,
     controller_step,
 )
 from pneutrack.errors import DesignError
+from pneutrack.linear import plant_ss
 from pneutrack.params import Rig
 
 RIG = Rig()

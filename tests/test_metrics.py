@@ -13,10 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from pneutrack.design import CONTROLLERS, closed_loop
+from pneutrack._types import CHANNELS, CONTROLLERS
+from pneutrack.design import design
+from pneutrack.loops import closed_loop, frequency_response
 from pneutrack.metrics import (
     error_stats,
-    frequency_response,
     interaction_metrics,
     run_metrics,
     saturation_metrics,
@@ -26,8 +27,8 @@ from pneutrack.metrics import (
     window_mask,
 )
 from pneutrack.params import Rig
+from pneutrack.results import SimResult
 from pneutrack.scenarios import Step
-from pneutrack.sim import CHANNELS, SimResult
 
 TS = 1e-3
 
@@ -184,8 +185,8 @@ def test_frequency_response_equals_the_state_space_closed_loop(name: str) -> Non
     """T = (I - H C_y)^-1 H C_r with H(s) of Eq. (11) equals design.closed_loop."""
     rig = Rig()
     w = np.logspace(-1, 3, 40)
-    fr = frequency_response(rig, name, w)
-    ref = closed_loop(rig, name).eval(1j * w)[:, :2, :]
+    fr = frequency_response(design(rig), name, w)
+    ref = closed_loop(design(rig), name).eval(1j * w)[:, :2, :]
     for i in range(2):
         np.testing.assert_allclose(fr.T[:, i, i], ref[:, i, i], rtol=1e-8, atol=0)
     # Off-diagonal: P has real interaction; the others are zero to round-off in both.

@@ -20,9 +20,8 @@ from pneutrack import cli
 from pneutrack.metrics import run_metrics
 from pneutrack.params import load_rig
 from pneutrack.report.run_report import RUN_KEYS
-from pneutrack.results import read_json, read_log_csv, write_json
+from pneutrack.results import SimResult, read_json, read_log_csv, write_json
 from pneutrack.scenarios import parse_scenario
-from pneutrack.sim import SimResult
 
 # fig8a has its steady window at [3.5, 5] s; 4 s keeps part of it, so it is not empty.
 DURATION = "4"

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pneutrack.results import atomic_write_text, read_log_csv, write_log_csv
-from pneutrack.sim import CHANNELS, SimResult
+from pneutrack._types import CHANNELS
+from pneutrack.results import SimResult, atomic_write_text, read_log_csv, write_log_csv
 
 
 def test_atomic_write_replaces_whole_file_with_normal_permissions(tmp_path: Path) -> None:

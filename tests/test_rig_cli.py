@@ -11,9 +11,8 @@ from pathlib import Path
 
 import pytest
 
+from pneutrack._types import CHANNELS, LOOP_CHANNELS
 from pneutrack.results import read_json, read_log_csv
-from pneutrack.rig.loop import LOOP_CHANNELS
-from pneutrack.sim import CHANNELS
 
 
 def cmd(name: str, *args: str) -> list[str]:

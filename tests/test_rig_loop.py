@@ -10,7 +10,8 @@ import threading
 import numpy as np
 import pytest
 
-from pneutrack.design import build_controller
+from pneutrack._types import CHANNELS, LOOP_CHANNELS
+from pneutrack.discrete import build_controller
 from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
@@ -19,9 +20,8 @@ from pneutrack.rig import FakeClock, LifecycleState, run_loop
 from pneutrack.rig.calibration import Calibration
 from pneutrack.rig.faults import FaultyBackend
 from pneutrack.rig.log import ChunkedLog, RunRecorder
-from pneutrack.rig.loop import LOOP_CHANNELS
 from pneutrack.rig.sim import SimBackend
-from pneutrack.sim import CHANNELS, simulate
+from pneutrack.sim import simulate
 
 # Rate limits far above anything a step asks for: the limiter is then the identity
 # (it assigns the request when within one step), so the loop must equal simulate().

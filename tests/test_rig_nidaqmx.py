@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from pneutrack.design import build_controller
+from pneutrack.discrete import build_controller
 from pneutrack.errors import ParameterError
 from pneutrack.params import Rig
 from pneutrack.rig import FakeClock, LifecycleState, run_loop

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pneutrack.design import build_controller
+from pneutrack.discrete import build_controller
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
 from pneutrack.rig import FakeClock, Interlocks, LifecycleState, RefRateLimiter, run_loop

@@ -14,14 +14,14 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from pneutrack.design import build_controller
+from pneutrack._types import LOOP_CHANNELS
+from pneutrack.discrete import build_controller
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
 from pneutrack.results import read_log_csv
 from pneutrack.rig import FakeClock, MonotonicClock, run_loop
 from pneutrack.rig.faults import UdpFaultProxy
 from pneutrack.rig.log import ChunkedLog
-from pneutrack.rig.loop import LOOP_CHANNELS
 from pneutrack.rig.sim import SimBackend
 from pneutrack.rig.udp import (
     COMMAND,

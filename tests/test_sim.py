@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pneutrack.design import build_controller
+from pneutrack._types import CHANNELS
+from pneutrack.discrete import build_controller
 from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.params import Rig
 from pneutrack.plant import Plant, make_plant
 from pneutrack.scenarios import load_scenario
-from pneutrack.sim import CHANNELS, VirtualRig, simulate
+from pneutrack.sim import VirtualRig, simulate
 
 
 def _steps(n: int, k0: int, dF: float, dx: float, rig: Rig) -> np.ndarray:

@@ -25,20 +25,26 @@ K. J. Astrom and B. Wittenmark, *Computer-Controlled Systems*, 3rd ed., Sec. 9.4
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from numpy.typing import NDArray
 
+from pneutrack._types import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, METHODS, Array
+from pneutrack.design import Design, assemble, check_name, design, realize
 from pneutrack.errors import DesignError
+from pneutrack.loops import closed_loop_check
+from pneutrack.lti import SS, discretize
+from pneutrack.params import Rig
 
-__all__ = ["INPUTS", "OUTPUTS", "StateSpaceController", "controller_step", "anti_windup_gain"]
-
-INPUTS = ("F_ref", "x_ref", "F", "x")
-OUTPUTS = ("u_a", "u_b")
-
-Array = NDArray[np.float64]
+__all__ = [
+    "StateSpaceController",
+    "controller_step",
+    "anti_windup_gain",
+    "build_controller",
+    "export_design",
+]
 
 
 @njit(cache=True, fastmath=False)
@@ -322,3 +328,114 @@ class StateSpaceController:
             "C": self.C.tolist(),
             "D": self.D.tolist(),
         }
+
+
+# ----------------------------------------------------------------------------------------
+# From the design to the sampled controller
+# ----------------------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=256)
+def _sampled(d: Design, name: str, method: str) -> SS:
+    """The realization of ``name`` sampled at the rig's Ts (cached per design)."""
+    return discretize(assemble(d, name), d.rig.timing.Ts, method)
+
+
+def build_controller(
+    rig: Rig,
+    name: str,
+    *,
+    method: str = "tustin",
+    anti_windup: bool = False,
+    check: bool = True,
+) -> StateSpaceController:
+    """The sampled controller ``name`` ready to step, at ``rig.timing.Ts``.
+
+    Parameters
+    ----------
+    rig : Rig
+    name : {'p', 'noninteracting', 'proposed'}
+    method : {'tustin', 'zoh'}
+        Tustin (bilinear, default) or zero-order hold on the controller's input.
+    anti_windup : bool
+        Observer-form anti-windup (module docstring); an addition to the paper, off in
+        the faithful reproduction.
+    check : bool
+        Run :func:`pneutrack.loops.closed_loop_check` (default) and refuse a design that
+        fails it. The check is cached per design, so it runs once per distinct rig,
+        controller and method in a process.
+
+    Returns
+    -------
+    StateSpaceController
+        A new object with zero state and ``u_max = rig.valve.u_max``. The design, the
+        realization and the sampled matrices are cached per rig; every call returns a
+        fresh controller that shares no mutable state with another.
+
+    Raises
+    ------
+    DesignError
+        Unknown name or method; the continuous or sampled closed loop is not stable.
+    """
+    check_name(name)
+    if method not in METHODS:
+        raise DesignError(f"unknown discretization method {method!r}: allowed {', '.join(METHODS)}")
+    d = design(rig)
+    if check:
+        closed_loop_check(d, name, method=method)
+    Gd = _sampled(d, name, method)
+    return StateSpaceController(
+        name=name,
+        A=Gd.A,
+        B=Gd.B,
+        C=Gd.C,
+        D=Gd.D,
+        Ts=rig.timing.Ts,
+        u_max=rig.valve.u_max,
+        anti_windup=anti_windup,
+        method=method if Gd.n else "static",
+    )
+
+
+def export_design(
+    rig: Rig, name: str, method: str = "tustin", anti_windup: bool = False
+) -> dict[str, object]:
+    """The controller ``name`` as a JSON-ready dict (SI units, deviations from (F0, x0)).
+
+    Shape::
+
+        {"controller", "inputs": ["F_ref", "x_ref", "F", "x"], "outputs": ["u_a", "u_b"],
+         "continuous": {"A", "B", "C", "D"},
+         "discrete": {"Ts", "method", "A", "B", "C", "D", "u_max", "anti_windup", "L"},
+         "derived": {"eta", "K_E", "beta", "alpha", "h": [h2, h1, h0], "g": [g4, ..., g0]}}
+
+    ``anti_windup`` does not change (A, B, C, D); the saturation ``u_max`` [V] and the
+    anti-windup gain ``L`` (n, 2) of ``x+ = A x + B w + L (sat(u) - u)`` (zeros when off)
+    complete the discrete controller beyond the required keys.
+
+    Raises
+    ------
+    DesignError
+        Unknown name or method, or the design fails :func:`pneutrack.loops.closed_loop_check`.
+    """
+    d = design(rig)
+    ctrl = build_controller(rig, name, method=method, anti_windup=anti_windup)
+    r = realize(d, name)
+    return {
+        "controller": name,
+        "inputs": list(CONTROLLER_INPUTS),
+        "outputs": list(CONTROLLER_OUTPUTS),
+        "continuous": {"A": r.A.tolist(), "B": r.B.tolist(), "C": r.C.tolist(), "D": r.D.tolist()},
+        "discrete": {
+            "Ts": ctrl.Ts,
+            "method": method,
+            "A": ctrl.A.tolist(),
+            "B": ctrl.B.tolist(),
+            "C": ctrl.C.tolist(),
+            "D": ctrl.D.tolist(),
+            "u_max": ctrl.u_max,
+            "anti_windup": ctrl.anti_windup,
+            "L": ctrl.L.tolist(),
+        },
+        "derived": d.derived(),
+    }

@@ -31,7 +31,7 @@ class SimulationDiverged(PneutrackError, RuntimeError):
     Attributes
     ----------
     partial : Any
-        The :class:`pneutrack.sim.SimResult` up to the last good sample.
+        The :class:`pneutrack.results.SimResult` up to the last good sample.
     """
 
     def __init__(self, message: str, partial: Any = None) -> None:

@@ -29,6 +29,9 @@ if TYPE_CHECKING:
     import control
 
 __all__ = [
+    "Eq11",
+    "eq11",
+    "plant_ss",
     "H_polynomials",
     "H_tf",
     "H_eval",
@@ -44,22 +47,85 @@ CArray = NDArray[np.complex128]
 DEFAULT_OMEGA = np.logspace(-1, 3, 400)
 
 
+@dataclass(frozen=True)
+class Eq11:
+    """The coefficients of H(s), Eq. (11): the one place they are computed.
+
+    Attributes
+    ----------
+    g : float
+        eta (A1 + A2) [N/kg]: the gain from valve mass flow to force rate.
+    e : float
+        eta k_p0 [rad/s]: the leak rate; H's force channel has its pole at s = -e.
+    k_qa, k_qb : float
+        Valve flow gains [(kg/s)/V], Table 1.
+    N : ndarray (3,)
+        [M, e M + B, e B + 2 K_E]: N(s) = M s^2 + (e M + B) s + (e B + 2 K_E).
+    """
+
+    g: float
+    e: float
+    k_qa: float
+    k_qb: float
+    N: Array
+
+
+def eq11(p: PaperParams) -> Eq11:
+    """The coefficients of Eq. (11) for the paper's parameters ``p``."""
+    g = p.eta * (p.A1 + p.A2)
+    e = p.eta * p.k_p0
+    N = np.array([p.M, e * p.M + p.B, e * p.B + 2.0 * p.K_E])
+    return Eq11(g=g, e=e, k_qa=p.k_qa, k_qb=p.k_qb, N=N)
+
+
 def H_polynomials(p: PaperParams) -> dict[str, tuple[Array, Array]]:
     """Numerator and denominator coefficients (highest power first) of each entry of H.
 
     Keys 'aa', 'ab', 'ba', 'bb' following Eq. (11); 'ba' carries the minus sign of H,
     i.e. it is x/u_a = -H_ba.
     """
-    g = p.eta * (p.A1 + p.A2)
-    e = p.eta * p.k_p0
-    fden = np.array([1.0, e])
-    xden = np.array([p.M, e * p.M + p.B, e * p.B + 2.0 * p.K_E, 0.0])
+    q = eq11(p)
+    fden = np.array([1.0, q.e])
+    xden = np.append(q.N, 0.0)
     return {
-        "aa": (np.array([g * p.k_qa]), fden),
-        "ab": (np.array([g * p.k_qb]), fden),
-        "ba": (np.array([-g * p.k_qa]), xden),
-        "bb": (np.array([g * p.k_qb]), xden),
+        "aa": (np.array([q.g * q.k_qa]), fden),
+        "ab": (np.array([q.g * q.k_qb]), fden),
+        "ba": (np.array([-q.g * q.k_qa]), xden),
+        "bb": (np.array([q.g * q.k_qb]), xden),
     }
+
+
+def plant_ss(p: PaperParams) -> tuple[Array, Array, Array]:
+    """Minimal (order 4) state-space realization of H(s), Eq. (11).
+
+    States ``(F - F0, x - x0, dx/dt, d2x/dt2)`` [N, m, m/s, m/s^2], inputs (u_a, u_b) [V],
+    outputs (F - F0, x - x0); D = 0::
+
+        dF/dt = -e F + g (k_qa u_a + k_qb u_b)
+        M d3x/dt3 + (e M + B) d2x/dt2 + (e B + 2 K_E) dx/dt = g (k_qb u_b - k_qa u_a)
+
+    with g = eta (A1 + A2), e = eta k_p0 (:func:`eq11`). The x channel has its pole at
+    s = 0: H is not in RH-infinity, so loops are checked for internal stability.
+
+    Returns
+    -------
+    A (4, 4), B (4, 2), C (2, 4)
+    """
+    q = eq11(p)
+    M, a1, a0 = (float(v) for v in q.N)
+    A = np.zeros((4, 4))
+    A[0, 0] = -q.e
+    A[1, 2] = 1.0
+    A[2, 3] = 1.0
+    A[3, 2] = -a0 / M
+    A[3, 3] = -a1 / M
+    B = np.zeros((4, 2))
+    B[0] = [q.g * q.k_qa, q.g * q.k_qb]
+    B[3] = [-q.g * q.k_qa / M, q.g * q.k_qb / M]
+    C = np.zeros((2, 4))
+    C[0, 0] = 1.0
+    C[1, 1] = 1.0
+    return A, B, C
 
 
 def H_tf(p: PaperParams) -> control.TransferFunction:

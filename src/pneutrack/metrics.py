@@ -1,6 +1,6 @@
 """Tracking metrics of a closed-loop run: error statistics, step responses, interaction.
 
-Everything here reads a :class:`~pneutrack.sim.SimResult` (true outputs, SI units) and a
+Everything here reads a :class:`~pneutrack.results.SimResult` (true outputs, SI units) and a
 scenario's step events and steady-state windows, and returns plain dicts (JSON ready, SI).
 Nothing here plots or touches the filesystem.
 
@@ -54,14 +54,12 @@ Paper, Section 5 and Figs. 7-10; NOTES.md, "What the paper reports".
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pneutrack.params import Rig
-from pneutrack.sim import SimResult
+from pneutrack.results import SimResult
 
 __all__ = [
     "SETTLING_BAND",
@@ -76,9 +74,6 @@ __all__ = [
     "interaction_metrics",
     "normalized_step_response",
     "transient_spread",
-    "FrequencyResponse",
-    "frequency_response",
-    "linear_summary",
 ]
 
 Array = NDArray[np.float64]
@@ -427,74 +422,3 @@ def transient_spread(
             if n:
                 worst = max(worst, float(np.max(np.abs(resp[i][:n] - resp[j][:n]))))
     return worst
-
-
-@dataclass(frozen=True)
-class FrequencyResponse:
-    """Controller and closed-loop frequency responses with the linear model H(s) (Eq. 11).
-
-    Attributes
-    ----------
-    controller : str
-    omega : ndarray (k,)
-        Angular frequencies [rad/s].
-    C : ndarray (k, 2, 4), complex
-        Controller ``u / w`` with ``w = (F_ref, x_ref, F, x)`` deviations [V/N, V/m].
-    T : ndarray (k, 2, 2), complex
-        Closed loop ``Y / R`` with rows (F, x) and columns (F_ref, x_ref): diagonal
-        dimensionless, ``T[1, 0]`` in m/N, ``T[0, 1]`` in N/m.
-    """
-
-    controller: str
-    omega: Array
-    C: NDArray[np.complex128]
-    T: NDArray[np.complex128]
-
-
-def frequency_response(rig: Rig, name: str, omega: Array) -> FrequencyResponse:
-    """Frequency responses of controller ``name`` and of its loop closed with H(s).
-
-    With the controller ``u = C_r r + C_y y`` (its continuous realization,
-    :func:`pneutrack.design.realize`) and ``y = H u`` (Eq. 11, :func:`pneutrack.linear.H_eval`)::
-
-        T(jw) = (I - H C_y)^-1 H C_r
-
-    The off-diagonal entries of T are the interaction: zero for a non-interacting design
-    (Eq. 19), to round-off.
-    """
-    from pneutrack.design import realize
-    from pneutrack.linear import H_eval
-
-    w = np.asarray(omega, dtype=np.float64)
-    s = np.asarray(1j * w, dtype=np.complex128)
-    C = realize(rig, name).eval(s)
-    H = H_eval(rig.paper, s)
-    Cr, Cy = C[:, :, :2], C[:, :, 2:]
-    eye = np.eye(2)
-    T = np.asarray(np.linalg.solve(eye[None] - H @ Cy, H @ Cr), dtype=np.complex128)
-    return FrequencyResponse(name, w, C, T)
-
-
-def linear_summary(rig: Rig, name: str, horizon: float = 3.0) -> dict[str, float]:
-    """Step-response figures of the linear loop with H(s) (design.closed_loop), SI.
-
-    Returns
-    -------
-    dict
-        ``overshoot_F_pct``, ``overshoot_x_pct`` (unit steps on each reference),
-        ``x_per_F`` [m/N] and ``F_per_x`` [N/m] (largest cross-channel step response),
-        ``u_a_per_N`` [V/N] and ``u_b_per_m`` [V/m] (largest commanded valve voltage per unit
-        step, unsaturated: above ``u_max`` the valves saturate, NOTES.md trap 5).
-    """
-    from pneutrack.design import closed_loop
-
-    Ts = rig.timing.Ts
-    y = closed_loop(rig, name).step(int(round(horizon / Ts)) + 1, Ts)
-    return {
-        "overshoot_F_pct": 100.0 * max(0.0, float(np.max(y[:, 0, 0])) - 1.0),
-        "overshoot_x_pct": 100.0 * max(0.0, float(np.max(y[:, 1, 1])) - 1.0),
-        "x_per_F": float(np.max(np.abs(y[:, 1, 0]))),
-        "F_per_x": float(np.max(np.abs(y[:, 0, 1]))),
-        "u_a_per_N": float(np.max(np.abs(y[:, 2, 0]))),
-        "u_b_per_m": float(np.max(np.abs(y[:, 3, 1]))),
-    }

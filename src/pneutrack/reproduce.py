@@ -42,9 +42,8 @@ import numpy as np
 
 from pneutrack.errors import ParameterError, ScenarioError, SimulationDiverged
 from pneutrack.params import Rig, load_rig
-from pneutrack.results import read_json, read_log_csv, save_run, write_json
+from pneutrack.results import SimResult, read_json, read_log_csv, save_run, write_json
 from pneutrack.scenarios import SCENARIOS, Scenario, load_scenario
-from pneutrack.sim import SimResult
 
 __all__ = [
     "DEFAULT_OUT",
@@ -167,7 +166,7 @@ def plan(
     scenarios : sequence of str, optional
         Builtin names or TOML paths; default every builtin (:data:`~pneutrack.scenarios.SCENARIOS`).
     controllers : sequence of str, optional
-        Default every controller of :data:`pneutrack.design.CONTROLLERS`.
+        Default every controller of :data:`pneutrack._types.CONTROLLERS`.
     plant : {'rig', 'paper'}
     seed : int
     duration : float, optional
@@ -181,7 +180,7 @@ def plan(
     ScenarioError, ParameterError
         Unknown scenario, controller or plant.
     """
-    from pneutrack.design import CONTROLLERS
+    from pneutrack._types import CONTROLLERS
 
     if plant not in ("rig", "paper"):
         raise ParameterError(f"plant {plant!r}: allowed rig, paper")
@@ -253,7 +252,7 @@ def execute(
 
     A diverged run keeps its partial log; its metrics carry the divergence as ``status``.
     """
-    from pneutrack.design import build_controller
+    from pneutrack.discrete import build_controller
     from pneutrack.plant import make_plant
     from pneutrack.sim import simulate
 
@@ -324,13 +323,14 @@ def _overlay(out: str, scenario: str, title: str, controllers: Sequence[str], st
 
 def _design_figures(out: str, rig: Rig, controllers: Sequence[str]) -> str:
     """Worker: controllers' and closed loops' frequency responses with H(s)."""
-    from pneutrack.design import design, eval_diag
-    from pneutrack.metrics import frequency_response
+    from pneutrack.design import design
+    from pneutrack.loops import frequency_response
+    from pneutrack.lti import eval_diag
     from pneutrack.report import figures as fg
 
     w = np.logspace(-1, 3, 300)
-    frs = [frequency_response(rig, c, w) for c in controllers]
     d = design(rig)
+    frs = [frequency_response(d, c, w) for c in controllers]
     s = np.asarray(1j * w, dtype=np.complex128)
 
     def diag(m: np.ndarray) -> np.ndarray:
@@ -412,15 +412,17 @@ def _scenario_order(name: str) -> tuple[int, str]:
 
 
 def _controller_order(name: str) -> int:
-    from pneutrack.design import CONTROLLERS
+    from pneutrack._types import CONTROLLERS
 
     return CONTROLLERS.index(name) if name in CONTROLLERS else len(CONTROLLERS)
 
 
 def _linear_all(rig: Rig, controllers: Sequence[str]) -> dict[str, dict[str, float]]:
-    from pneutrack.metrics import linear_summary
+    from pneutrack.design import design
+    from pneutrack.loops import linear_summary
 
-    return {c: linear_summary(rig, c) for c in controllers}
+    d = design(rig)
+    return {c: linear_summary(d, c).to_dict() for c in controllers}
 
 
 def summarize(
@@ -432,7 +434,7 @@ def summarize(
     """The top-level summary: runs, interaction, transient invariance, linear loops, claims.
 
     Reads the step runs' logs from ``out`` for the transient-invariance and interaction
-    metrics; ``linear`` (:func:`pneutrack.metrics.linear_summary` per controller) is
+    metrics; ``linear`` (:func:`pneutrack.loops.linear_summary` per controller) is
     computed when not given.
     """
     from pneutrack.metrics import interaction_metrics, transient_spread

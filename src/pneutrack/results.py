@@ -5,7 +5,7 @@ A run directory holds everything needed to rebuild its report without re-running
     DIR/rig.toml        the complete rig (every table, SI)
     DIR/scenario.toml   the scenario as run (when there is one)
     DIR/controller.json the discrete controller's matrices and settings
-    DIR/log.csv         one row per control sample, columns of pneutrack.sim.CHANNELS, SI
+    DIR/log.csv         one row per control sample, columns of pneutrack._types.CHANNELS, SI
     DIR/manifest.json   version, command line, seed, plant, controller, how the run ended
 
 Every file is written to a temporary name in the same directory and renamed into place,
@@ -16,23 +16,25 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import platform
 import sys
 import tempfile
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from pneutrack._types import CHANNELS, LOOP_CHANNELS, Array
 from pneutrack.errors import ParameterError
 from pneutrack.params import Rig, rig_to_toml
-from pneutrack.sim import CHANNELS, SimResult
 
 __all__ = [
+    "SimResult",
     "atomic_write_bytes",
     "atomic_write_text",
     "write_json",
@@ -42,7 +44,39 @@ __all__ = [
     "read_log_csv",
     "make_manifest",
     "save_run",
+    "timing_stats",
 ]
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """A closed-loop run: time-major samples (n, len(channels)) and what produced them.
+
+    Columns are ``channels`` (default :data:`CHANNELS`), SI units. ``meta`` holds the plant,
+    controller, seed, Ts, substeps, delay and status ('ok' or why it stopped).
+    """
+
+    data: Array
+    meta: dict[str, Any] = field(default_factory=dict)
+    channels: tuple[str, ...] = CHANNELS
+
+    def __getitem__(self, name: str) -> Array:
+        try:
+            j = self.channels.index(name)
+        except ValueError:
+            raise KeyError(f"no channel {name!r}: have {', '.join(self.channels)}") from None
+        return self.data[:, j]
+
+    def __len__(self) -> int:
+        return int(self.data.shape[0])
+
+    @property
+    def t(self) -> Array:
+        return self["t"]
+
+    def errors(self) -> tuple[Array, Array]:
+        """(e_f, e_x) = references minus true outputs [N], [m]."""
+        return self["F_ref"] - self["F"], self["x_ref"] - self["x"]
 
 
 def _umask() -> int:
@@ -114,9 +148,7 @@ def read_json(path: str | Path) -> Any:
         raise ParameterError(f"{str(p)!r} is not readable JSON: {exc}") from None
 
 
-def log_csv_text(
-    data: NDArray[np.float64], channels: Sequence[str] = CHANNELS, header: bool = True
-) -> str:
+def log_csv_text(data: Array, channels: Sequence[str] = CHANNELS, header: bool = True) -> str:
     """CSV text of time-major samples: a header of channel names, full float precision."""
     buf = io.StringIO()
     np.savetxt(
@@ -230,3 +262,24 @@ def save_run(
     man["channels"] = list(result.channels)
     write_json(d / "manifest.json", man)
     return d
+
+
+def timing_stats(data: Array, Ts: float, realtime: bool) -> dict[str, Any]:
+    """Lateness and compute-time statistics [us] and deadline counts of loop rows."""
+    j = LOOP_CHANNELS.index
+    late = data[:, j("lateness")] * 1e6
+    comp = data[:, j("compute_time")] * 1e6
+    missed = data[:, j("missed")]
+    out: dict[str, Any] = {"clock": "real" if realtime else "fake", "Ts": Ts, "samples": len(data)}
+    for name, v in (("lateness_us", late), ("compute_us", comp)):
+        if len(v):
+            out[name] = {
+                "median": float(np.median(v)),
+                "p99": float(np.percentile(v, 99)),
+                "max": float(np.max(v)),
+            }
+        else:
+            out[name] = {"median": math.nan, "p99": math.nan, "max": math.nan}
+    out["overruns"] = int(np.sum((late + comp) > Ts * 1e6)) if len(v) else 0
+    out["missed_deadlines"] = int(np.sum(missed)) if len(missed) else 0
+    return out

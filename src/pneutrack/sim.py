@@ -19,17 +19,17 @@ same numbers to round-off.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from numpy.typing import NDArray
 
+from pneutrack._types import CHANNELS, Array
 from pneutrack.discrete import StateSpaceController, controller_step
 from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.params import Rig
 from pneutrack.plant import NX, PAPER, Plant, force, plant_step
+from pneutrack.results import SimResult
 
 __all__ = [
     "CHANNELS",
@@ -40,12 +40,6 @@ __all__ = [
     "sensor_model",
 ]
 
-Array = NDArray[np.float64]
-
-CHANNELS = (
-    "t", "F_ref", "x_ref", "F", "x", "F_meas", "x_meas",
-    "u_a", "u_b", "P_a1", "P_a2", "P_b1", "P_b2",
-)  # fmt: skip
 _C = {name: i for i, name in enumerate(CHANNELS)}
 
 # Sensor configuration vector indices.
@@ -232,37 +226,6 @@ def sensor_noise(model: SensorModel, n: int, seed: int) -> Array:
     rng = np.random.default_rng(seed)
     z = rng.standard_normal((n, 2))
     return np.ascontiguousarray(z * np.asarray(model.noise_std))
-
-
-@dataclass(frozen=True)
-class SimResult:
-    """A closed-loop run: time-major samples (n, len(channels)) and what produced them.
-
-    Columns are ``channels`` (default :data:`CHANNELS`), SI units. ``meta`` holds the plant,
-    controller, seed, Ts, substeps, delay and status ('ok' or why it stopped).
-    """
-
-    data: Array
-    meta: dict[str, Any] = field(default_factory=dict)
-    channels: tuple[str, ...] = CHANNELS
-
-    def __getitem__(self, name: str) -> Array:
-        try:
-            j = self.channels.index(name)
-        except ValueError:
-            raise KeyError(f"no channel {name!r}: have {', '.join(self.channels)}") from None
-        return self.data[:, j]
-
-    def __len__(self) -> int:
-        return int(self.data.shape[0])
-
-    @property
-    def t(self) -> Array:
-        return self["t"]
-
-    def errors(self) -> tuple[Array, Array]:
-        """(e_f, e_x) = references minus true outputs [N], [m]."""
-        return self["F_ref"] - self["F"], self["x_ref"] - self["x"]
 
 
 def simulate(

@@ -2,7 +2,7 @@
 
 Writes the same run directory as ``pneutrack simulate`` (rig.toml, scenario.toml,
 controller.json, log.csv, manifest.json). ``log.csv`` has the columns of
-:data:`pneutrack.sim.CHANNELS` followed by the timing columns ``lateness``,
+:data:`pneutrack._types.CHANNELS` followed by the timing columns ``lateness``,
 ``compute_time`` [s] and ``missed``; it is written in fsync'ed chunks while the run goes
 on, and ``manifest.json`` is written with ``status: "running"`` before the first sample
 and replaced at the end (``completed``, ``tripped: <interlock>``, ``interrupted``,
@@ -137,14 +137,15 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
+    from pneutrack._types import LOOP_CHANNELS
     from pneutrack.commands._common import load_rig_args, load_scenario_args
-    from pneutrack.design import build_controller
+    from pneutrack.discrete import build_controller
     from pneutrack.errors import ParameterError
     from pneutrack.params import rig_to_toml
     from pneutrack.results import atomic_write_text, make_manifest, write_json
     from pneutrack.rig.clock import FakeClock, MonotonicClock, request_realtime_priority
     from pneutrack.rig.log import ChunkedLog, RunRecorder
-    from pneutrack.rig.loop import LOOP_CHANNELS, run_loop
+    from pneutrack.rig.loop import run_loop
 
     rig = load_rig_args(args)
     scenario = load_scenario_args(args, rig)

@@ -37,7 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from pneutrack.design import build_controller
+    from pneutrack.discrete import build_controller
     from pneutrack.errors import SimulationDiverged
     from pneutrack.plant import make_plant
     from pneutrack.results import save_run

@@ -1,7 +1,7 @@
 """Figures of the reproduction (matplotlib, Agg, no pyplot).
 
 Every function builds a :class:`matplotlib.figure.Figure` from data objects
-(:class:`~pneutrack.sim.SimResult`, :class:`~pneutrack.metrics.FrequencyResponse`) and
+(:class:`~pneutrack.results.SimResult`, :class:`~pneutrack.metrics.FrequencyResponse`) and
 nothing else; :func:`render` turns a figure into PNG and SVG bytes and :func:`save` writes
 them atomically. No pyplot: no global figure registry, no GUI backend, safe in worker
 processes. Units at the edges: forces in N, positions and position errors in mm.
@@ -20,9 +20,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pneutrack.metrics import FrequencyResponse, window_mask
-from pneutrack.results import atomic_write_bytes
-from pneutrack.sim import SimResult
+from pneutrack.lti import FrequencyResponse
+from pneutrack.metrics import window_mask
+from pneutrack.results import SimResult, atomic_write_bytes
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes

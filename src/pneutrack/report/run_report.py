@@ -25,7 +25,7 @@ For ``pneutrack run`` directories the report adds the manifest's timing statisti
 (lateness and compute time [us], overruns, missed deadlines), the interlocks in force, the
 trip record and the back-end's lifecycle events. A run killed before its manifest was
 finalised (``status: "running"``) has no timing in its manifest; the statistics are then
-recomputed from the log's timing columns (:func:`pneutrack.rig.loop.timing_stats`).
+recomputed from the log's timing columns (:func:`pneutrack.results.timing_stats`).
 
 Nothing here plots at import time: figures are drawn by :mod:`pneutrack.report.figures`,
 imported inside :func:`rebuild_run`.
@@ -43,9 +43,8 @@ from pneutrack.errors import ParameterError
 from pneutrack.params import Rig, load_rig
 from pneutrack.report.html import _CSP, _CSS, _SCRIPT, _e, _img, _table
 from pneutrack.report.markdown import format_text_table
-from pneutrack.results import atomic_write_text, read_json, read_log_csv, write_json
+from pneutrack.results import SimResult, atomic_write_text, read_json, read_log_csv, write_json
 from pneutrack.scenarios import Scenario, load_scenario
-from pneutrack.sim import SimResult
 
 __all__ = [
     "RUN_KEYS",
@@ -224,7 +223,8 @@ def _timing(run: RunDir) -> tuple[dict[str, Any] | None, str]:
     tm = run.manifest.get("timing")
     if isinstance(tm, dict):
         return tm, "manifest"
-    from pneutrack.rig.loop import LOOP_CHANNELS, timing_stats
+    from pneutrack._types import LOOP_CHANNELS
+    from pneutrack.results import timing_stats
 
     if run.kind != "rig run" or run.result.channels != LOOP_CHANNELS:
         return None, ""

@@ -15,10 +15,11 @@ Back-end modules are imported on demand (``nidaqmx`` needs the optional package)
 
 from __future__ import annotations
 
+from pneutrack._types import LOOP_CHANNELS, TIMING_CHANNELS
 from pneutrack.rig.calibration import Calibration
 from pneutrack.rig.clock import Clock, FakeClock, MonotonicClock
 from pneutrack.rig.interface import LifecycleState, RigBackend
-from pneutrack.rig.loop import LOOP_CHANNELS, TIMING_CHANNELS, LoopResult, run_loop
+from pneutrack.rig.loop import LoopResult, run_loop
 from pneutrack.rig.safety import Interlocks, RefRateLimiter, Trip
 
 __all__ = [

@@ -32,7 +32,7 @@ Overrun policy (what happens when a cycle ends after the next deadline):
 
 Either way ``watchdog_missed`` consecutive missed deadlines trip the watchdog.
 
-Log rows are the samples served: :data:`pneutrack.sim.CHANNELS` then the timing columns
+Log rows are the samples served: :data:`pneutrack._types.CHANNELS` then the timing columns
 :data:`TIMING_CHANNELS` (``lateness`` and ``compute_time`` in s, ``missed`` = deadlines
 dropped after this sample under 'skip', or 1 for a sample served more than Ts late under
 'catch-up'). For back-ends that cannot know the true plant outputs (udp without its truth
@@ -43,7 +43,6 @@ NaN; the manifest's ``true_outputs`` says which.
 from __future__ import annotations
 
 import gc
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -51,28 +50,24 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pneutrack._types import LOOP_CHANNELS
 from pneutrack.discrete import StateSpaceController
 from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import Rig
+from pneutrack.results import SimResult, timing_stats
 from pneutrack.rig.clock import Clock, MonotonicClock
 from pneutrack.rig.interface import LifecycleState, RigBackend
 from pneutrack.rig.log import ChunkedLog
 from pneutrack.rig.safety import Interlocks, RefRateLimiter, Trip
-from pneutrack.sim import CHANNELS, SimResult
 
 __all__ = [
-    "TIMING_CHANNELS",
-    "LOOP_CHANNELS",
     "OVERRUN_POLICIES",
     "LoopResult",
     "run_loop",
-    "timing_stats",
 ]
 
 Array = NDArray[np.float64]
 
-TIMING_CHANNELS = ("lateness", "compute_time", "missed")
-LOOP_CHANNELS = CHANNELS + TIMING_CHANNELS
 OVERRUN_POLICIES = ("skip", "catch-up")
 
 _N = len(LOOP_CHANNELS)
@@ -116,7 +111,7 @@ class LoopResult:
         return int(self.data.shape[0])
 
     def to_sim_result(self) -> SimResult:
-        """The same samples as a :class:`pneutrack.sim.SimResult` (all columns)."""
+        """The same samples as a :class:`pneutrack.results.SimResult` (all columns)."""
         return SimResult(self.data, {**self.meta, "status": self.status}, self.channels)
 
     def summary(self) -> dict[str, Any]:
@@ -129,27 +124,6 @@ class LoopResult:
             "interlocks": self.interlocks,
             "backend": self.backend,
         }
-
-
-def timing_stats(data: Array, Ts: float, realtime: bool) -> dict[str, Any]:
-    """Lateness and compute-time statistics [us] and deadline counts of loop rows."""
-    j = LOOP_CHANNELS.index
-    late = data[:, j("lateness")] * 1e6
-    comp = data[:, j("compute_time")] * 1e6
-    missed = data[:, j("missed")]
-    out: dict[str, Any] = {"clock": "real" if realtime else "fake", "Ts": Ts, "samples": len(data)}
-    for name, v in (("lateness_us", late), ("compute_us", comp)):
-        if len(v):
-            out[name] = {
-                "median": float(np.median(v)),
-                "p99": float(np.percentile(v, 99)),
-                "max": float(np.max(v)),
-            }
-        else:
-            out[name] = {"median": math.nan, "p99": math.nan, "max": math.nan}
-    out["overruns"] = int(np.sum((late + comp) > Ts * 1e6)) if len(v) else 0
-    out["missed_deadlines"] = int(np.sum(missed)) if len(missed) else 0
-    return out
 
 
 def run_loop(

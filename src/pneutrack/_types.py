@@ -1,0 +1,68 @@
+"""Shared array types and name vocabularies, the bottom layer of the package.
+
+One home for every name that crosses module boundaries, so the command line's choices
+and the library's checks are the same tuples:
+
+* log channels of a closed-loop run (:data:`CHANNELS`) and of a real-time run
+  (:data:`LOOP_CHANNELS`, the same plus :data:`TIMING_CHANNELS`);
+* controller input and output names (:data:`CONTROLLER_INPUTS`, :data:`CONTROLLER_OUTPUTS`);
+* controller, discretization and plant names (:data:`CONTROLLERS`, :data:`METHODS`,
+  :data:`PLANTS`).
+
+Conventions (kept everywhere): outputs y = (F, x), inputs u = (u_a, u_b), references
+r = (F_ref, x_ref), in this order; SI units; arrays float64, time-major.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "Array",
+    "CArray",
+    "BoolArray",
+    "CHANNELS",
+    "TIMING_CHANNELS",
+    "LOOP_CHANNELS",
+    "CONTROLLER_INPUTS",
+    "CONTROLLER_OUTPUTS",
+    "CONTROLLERS",
+    "METHODS",
+    "PLANTS",
+]
+
+Array = NDArray[np.float64]
+"""Real float64 array (SI units)."""
+CArray = NDArray[np.complex128]
+"""Complex array (frequency responses, poles)."""
+BoolArray = NDArray[np.bool_]
+
+CHANNELS: tuple[str, ...] = (
+    "t", "F_ref", "x_ref", "F", "x", "F_meas", "x_meas",
+    "u_a", "u_b", "P_a1", "P_a2", "P_b1", "P_b2",
+)  # fmt: skip
+"""Columns of a closed-loop log: time [s], references [N, m], true and measured outputs
+[N, m], valve commands about centre [V], chamber pressures [Pa]."""
+
+TIMING_CHANNELS: tuple[str, ...] = ("lateness", "compute_time", "missed")
+"""Extra columns of a real-time log: wake-up lateness [s], compute time [s], missed (0/1)."""
+
+LOOP_CHANNELS: tuple[str, ...] = CHANNELS + TIMING_CHANNELS
+"""Columns of a real-time run's log."""
+
+CONTROLLER_INPUTS: tuple[str, ...] = ("F_ref", "x_ref", "F", "x")
+"""Controller inputs w, as deviations from the operating point (F0, x0) [N, m, N, m]."""
+
+CONTROLLER_OUTPUTS: tuple[str, ...] = ("u_a", "u_b")
+"""Controller outputs: valve commands about the valve centre [V]."""
+
+CONTROLLERS: tuple[str, ...] = ("p", "noninteracting", "proposed")
+"""The paper's controllers: proportional (Fig. 6), non-interacting (Eq. 18, Fig. 3) and the
+proposed one (Eqs. 25-27, Figs. 4-5)."""
+
+METHODS: tuple[str, ...] = ("tustin", "zoh")
+"""Discretizations of a continuous controller."""
+
+PLANTS: tuple[str, ...] = ("paper", "rig")
+"""Plant models: the paper's Eqs. (1)-(10), and the virtual rig."""
