@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from pneutrack.discrete import StateSpaceController
     from pneutrack.params import Rig
     from pneutrack.plant import Plant
-    from pneutrack.sim import SimResult
+    from pneutrack.results import SimResult
 
 GOLDEN_DIR = Path(__file__).resolve().parent
 """Where the golden files live (this file's directory)."""
@@ -74,7 +74,7 @@ class Case:
 
 def all_cases() -> list[Case]:
     """Every scenario x every controller on the rig, then the paper-plant cases."""
-    from pneutrack.design import CONTROLLERS
+    from pneutrack._types import CONTROLLERS
     from pneutrack.scenarios import SCENARIOS
 
     cases = [Case(s, c) for s in SCENARIOS for c in CONTROLLERS]
@@ -101,7 +101,7 @@ def _plant(name: str) -> Plant:
 @functools.cache
 def _controller(name: str) -> StateSpaceController:
     # Built once per process; simulate() resets the controller state before every run.
-    from pneutrack.design import build_controller
+    from pneutrack.discrete import build_controller
 
     return build_controller(_rig(), name)
 

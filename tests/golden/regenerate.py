@@ -2,7 +2,7 @@
 
 The golden runs freeze the simulator's numbers so that any later change of them is a
 visible, reviewed change: for every builtin scenario (``pneutrack.scenarios.SCENARIOS``)
-and every controller (``pneutrack.design.CONTROLLERS``) on the virtual rig, plus fig8a on
+and every controller (``pneutrack._types.CONTROLLERS``) on the virtual rig, plus fig8a on
 the paper plant with the proposed and the P controller, this script simulates the run
 (seed 0, exactly as ``pneutrack simulate`` does with its defaults; see ``cases.py``) and
 stores ``tests/golden/<scenario>__<controller>[__paper].npz`` with the channel names,
