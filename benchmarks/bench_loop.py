@@ -38,7 +38,7 @@ from pneutrack.rig.clock import MonotonicClock, request_realtime_priority
 from pneutrack.rig.log import ChunkedLog
 from pneutrack.rig.loop import LoopResult, run_loop
 from pneutrack.rig.sim import SimBackend
-from pneutrack.rig.udp import UdpBackend
+from pneutrack.rig.udp_client import UdpBackend
 
 
 def _report(name: str, r: LoopResult) -> None:

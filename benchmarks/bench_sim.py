@@ -41,8 +41,8 @@ def solve_ivp_run(rig, plant, ctrl, refs, seed: int) -> float:  # type: ignore[n
     """Wall time of the same loop with solve_ivp integrating each sample interval."""
     from scipy.integrate import solve_ivp
 
-    from pneutrack.plant import NX, rhs
-    from pneutrack.sim import dac, measure, sensor_model, sensor_noise
+    from pneutrack.plant import NX, force, rhs
+    from pneutrack.sensors import dac, measure, sensor_model, sensor_noise
 
     sm = sensor_model(rig, ideal=False)
     noise = sensor_noise(sm, len(refs), seed)
@@ -57,7 +57,7 @@ def solve_ivp_run(rig, plant, ctrl, refs, seed: int) -> float:  # type: ignore[n
 
     t0 = time.perf_counter()
     for k in range(len(refs)):
-        measure(X, plant.pp, sm.vector, noise[k, 0], noise[k, 1], y)
+        measure(force(X, plant.pp), X[0], noise[k, 0], noise[k, 1], sm.vector, y)
         w[:2] = refs[k] - op
         w[2:] = y - op
         u = ctrl.step(w)

@@ -17,10 +17,10 @@ from pneutrack.params import Rig
 from pneutrack.plant import make_plant
 from pneutrack.results import read_log_csv
 from pneutrack.rig import FakeClock, LifecycleState, run_loop
-from pneutrack.rig.calibration import Calibration
 from pneutrack.rig.faults import FaultyBackend
 from pneutrack.rig.log import ChunkedLog, RunRecorder
 from pneutrack.rig.sim import SimBackend
+from pneutrack.sensors import Calibration
 from pneutrack.sim import simulate
 
 # Rate limits far above anything a step asks for: the limiter is then the identity

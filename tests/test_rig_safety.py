@@ -11,9 +11,9 @@ from pneutrack.discrete import build_controller
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
 from pneutrack.rig import FakeClock, Interlocks, LifecycleState, RefRateLimiter, run_loop
-from pneutrack.rig.calibration import Calibration
 from pneutrack.rig.faults import FaultyBackend
 from pneutrack.rig.sim import SimBackend
+from pneutrack.sensors import Calibration
 
 
 def step_refs(rig: Rig, n: int, k0: int = 200, dF: float = 500.0, dx: float = 0.05) -> np.ndarray:

@@ -22,8 +22,7 @@ from pneutrack.results import read_log_csv
 from pneutrack.rig import FakeClock, MonotonicClock, run_loop
 from pneutrack.rig.faults import UdpFaultProxy
 from pneutrack.rig.log import ChunkedLog
-from pneutrack.rig.sim import SimBackend
-from pneutrack.rig.udp import (
+from pneutrack.rig.protocol import (
     COMMAND,
     FLAG_RESET,
     FLAG_SAFE,
@@ -33,12 +32,12 @@ from pneutrack.rig.udp import (
     SAFE,
     STATE,
     FrameError,
-    RigServer,
-    UdpBackend,
     decode,
     encode,
-    parse_udp_url,
 )
+from pneutrack.rig.sim import SimBackend
+from pneutrack.rig.udp_client import UdpBackend, parse_udp_url
+from pneutrack.rig.udp_server import RigServer
 from pneutrack.sim import simulate
 
 NO_LIMIT = {"ref_rate_x": 1e9, "ref_rate_F": 1e12}

@@ -10,8 +10,9 @@ from pneutrack.discrete import build_controller
 from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.params import Rig
 from pneutrack.plant import Plant, make_plant
+from pneutrack.rig.virtual import VirtualRig
 from pneutrack.scenarios import load_scenario
-from pneutrack.sim import VirtualRig, simulate
+from pneutrack.sim import simulate
 
 
 def _steps(n: int, k0: int, dF: float, dx: float, rig: Rig) -> np.ndarray:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-KERNEL_SOURCES = ("plant.py", "discrete.py", "sim.py")
+KERNEL_SOURCES = ("plant.py", "discrete.py", "sensors.py", "sampled.py", "sim.py")
 _STAMP = "pneutrack-kernels.stamp"
 
 

@@ -30,6 +30,7 @@ __all__ = [
     "CONTROLLERS",
     "METHODS",
     "PLANTS",
+    "OVERRUN_POLICIES",
 ]
 
 Array = NDArray[np.float64]
@@ -66,3 +67,6 @@ METHODS: tuple[str, ...] = ("tustin", "zoh")
 
 PLANTS: tuple[str, ...] = ("paper", "rig")
 """Plant models: the paper's Eqs. (1)-(10), and the virtual rig."""
+
+OVERRUN_POLICIES: tuple[str, ...] = ("skip", "catch-up")
+"""What a real-time loop does after a cycle overruns the next deadline."""

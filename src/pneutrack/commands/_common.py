@@ -6,6 +6,8 @@ import argparse
 import math
 from typing import TYPE_CHECKING
 
+from pneutrack._types import CONTROLLERS, METHODS, PLANTS
+
 if TYPE_CHECKING:
     from pneutrack.params import Rig
     from pneutrack.scenarios import Scenario
@@ -48,7 +50,7 @@ def add_rig(p: argparse.ArgumentParser) -> None:
 def add_plant(p: argparse.ArgumentParser, default: str = "rig") -> None:
     p.add_argument(
         "--plant",
-        choices=("paper", "rig"),
+        choices=PLANTS,
         default=default,
         help=f"'paper': Eqs. (1)-(10); 'rig': the virtual rig (default {default})",
     )
@@ -57,7 +59,7 @@ def add_plant(p: argparse.ArgumentParser, default: str = "rig") -> None:
 def add_controller(p: argparse.ArgumentParser, default: str | None = "p") -> None:
     p.add_argument(
         "--controller",
-        choices=("p", "noninteracting", "proposed"),
+        choices=CONTROLLERS,
         default=default,
         help=f"controller (default {default})",
     )
@@ -68,7 +70,7 @@ def add_controller(p: argparse.ArgumentParser, default: str | None = "p") -> Non
     )
     p.add_argument(
         "--method",
-        choices=("tustin", "zoh"),
+        choices=METHODS,
         default="tustin",
         help="discretization (default tustin)",
     )

@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     from pneutrack.params import load_rig
     from pneutrack.plant import make_plant
     from pneutrack.rig.clock import request_realtime_priority
-    from pneutrack.rig.udp import RigServer
+    from pneutrack.rig.udp_server import RigServer
 
     if args.rt_priority:
         if args.rt_priority > 99:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
+from pneutrack._types import OVERRUN_POLICIES
 from pneutrack.commands._common import (
     add_controller,
     add_design_overrides,
@@ -65,7 +66,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.set_defaults(fast=False)
     p.add_argument(
         "--overrun",
-        choices=("skip", "catch-up"),
+        choices=OVERRUN_POLICIES,
         default="skip",
         help="what to do after a cycle overruns the next deadline (default skip)",
     )
@@ -109,7 +110,7 @@ def make_backend(
 
         return SimBackend(make_plant(rig, "rig"), seed=seed, n_samples=n_samples + 2)
     if spec.startswith("udp://"):
-        from pneutrack.rig.udp import UdpBackend, parse_udp_url
+        from pneutrack.rig.udp_client import UdpBackend, parse_udp_url
 
         host, port, opts = parse_udp_url(spec)
         timeout = opts.get("timeout", 5e-3 if fast else 0.5 * rig.timing.Ts)

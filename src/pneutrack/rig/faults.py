@@ -2,8 +2,9 @@
 
 :class:`FaultyBackend` wraps any back-end and lets a function rewrite its readings (NaN,
 a stuck or railed sensor) or stall it (advance a fake clock), so every interlock can be
-tripped on purpose. :class:`UdpFaultProxy` sits between a :class:`~pneutrack.rig.udp.UdpBackend`
-and a :class:`~pneutrack.rig.udp.RigServer` and drops, corrupts, duplicates and reorders
+tripped on purpose. :class:`UdpFaultProxy` sits between a
+:class:`~pneutrack.rig.udp_client.UdpBackend` and a :class:`~pneutrack.rig.udp_server.RigServer`
+and drops, corrupts, duplicates and reorders
 datagrams at given rates, from a seeded generator.
 """
 

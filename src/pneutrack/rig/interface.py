@@ -39,7 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack.errors import RigFault
-from pneutrack.rig.calibration import Calibration
+from pneutrack.sensors import Calibration
 
 __all__ = ["LifecycleState", "RigBackend", "TRUTH_CHANNELS"]
 

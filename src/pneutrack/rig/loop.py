@@ -4,7 +4,7 @@ One sample k, at the deadline d_k = t_start + k Ts of an injected monotonic cloc
 
     sleep until d_k                       lateness_k = wake-up time - d_k
     (c_F, c_x) = rig.read(k)              raw A/D counts
-    (F_meas, x_meas) = calibration(c)     the arithmetic of pneutrack.sim.measure
+    (F_meas, x_meas) = calibration(c)     the arithmetic of pneutrack.sensors.measure
     interlocks: NaN, range, soft x, |F|, stuck      a trip: safe state, stop
     r_k = rate_limit(F_ref_k, x_ref_k)    starts from the first measurement
     w_k = (r_k - (F0, x0), y_k - (F0, x0))
@@ -50,7 +50,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pneutrack._types import LOOP_CHANNELS
+from pneutrack._types import LOOP_CHANNELS, OVERRUN_POLICIES
 from pneutrack.discrete import StateSpaceController
 from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import Rig
@@ -61,14 +61,12 @@ from pneutrack.rig.log import ChunkedLog
 from pneutrack.rig.safety import Interlocks, RefRateLimiter, Trip
 
 __all__ = [
-    "OVERRUN_POLICIES",
     "LoopResult",
     "run_loop",
 ]
 
 Array = NDArray[np.float64]
 
-OVERRUN_POLICIES = ("skip", "catch-up")
 
 _N = len(LOOP_CHANNELS)
 

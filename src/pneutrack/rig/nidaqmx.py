@@ -36,8 +36,8 @@ from typing import Any
 
 from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import Rig
-from pneutrack.rig.calibration import Calibration
 from pneutrack.rig.interface import RigBackend
+from pneutrack.sensors import Calibration
 
 __all__ = ["NidaqmxConfig", "NidaqmxBackend", "load_nidaqmx_config"]
 

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pneutrack.params import SafetyParams
-from pneutrack.rig.calibration import Calibration
+from pneutrack.sensors import Calibration
 
 __all__ = ["Trip", "Interlocks", "RefRateLimiter", "INTERLOCKS"]
 

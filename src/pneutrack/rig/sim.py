@@ -1,4 +1,4 @@
-"""The ``sim`` back-end: :class:`pneutrack.sim.VirtualRig` in-process, at count level.
+"""The ``sim`` back-end: :class:`pneutrack.rig.virtual.VirtualRig` in-process, at count level.
 
 Time on the virtual rig is the sample index: ``write`` advances the plant by one Ts with
 the new D/A counts held (zero-order hold). When the loop skips samples (an overrun under
@@ -18,9 +18,9 @@ from numpy.typing import NDArray
 
 from pneutrack.errors import RigFault
 from pneutrack.plant import Plant
-from pneutrack.rig.calibration import Calibration
 from pneutrack.rig.interface import RigBackend
-from pneutrack.sim import VirtualRig
+from pneutrack.rig.virtual import VirtualRig
+from pneutrack.sensors import Calibration
 
 __all__ = ["SimBackend"]
 
