@@ -165,6 +165,24 @@ def test_divergence_raises_with_the_partial_result(rig: Rig, paper_plant: Plant)
     assert "pressure" in str(exc.value) and f"t = {part.t[-1]:.4f} s" in str(exc.value)
 
 
+def test_virtual_rig_refuses_to_run_on_past_a_divergence(rig: Rig) -> None:
+    """A valve too fast for RK4 at the default step makes the virtual rig diverge; it must
+    raise at the sample where simulate() would stop, not go on reporting frozen counts."""
+    from pneutrack.errors import RigFault
+    from pneutrack.sensors import Calibration
+
+    fast = rig.with_overrides(valve={"bandwidth_hz": 1000.0})
+    plant = make_plant(fast, "rig")
+    cal = Calibration.from_rig(fast)
+    vr = VirtualRig(plant, n_samples=5000)
+    counts = (cal.da_counts(2.0), cal.da_counts(-2.0))
+    with pytest.raises(RigFault, match="virtual rig diverged at t = .* NaN"):
+        for _ in range(4000):
+            vr.read()
+            vr.write(counts)
+    assert 0 < vr.k < 4000
+
+
 def test_bad_references_are_refused(rig: Rig, paper_plant: Plant) -> None:
     ctrl = build_controller(rig, "p")
     with pytest.raises(ParameterError, match="shape"):

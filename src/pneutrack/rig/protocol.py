@@ -67,7 +67,7 @@ FLAG_WATCHDOG = 0x0002  # STATE: the server watchdog has tripped (latched)
 FLAG_TRUTH = 0x0004  # STATE: a truth block follows the counters
 FLAG_SAFE = 0x0008  # STATE: the valves are held at centre (SAFE or watchdog)
 FLAG_REJECTED = 0x0010  # STATE: the command was refused (watchdog latched, rig fault)
-FLAG_RIG_FAULT = 0x0020  # STATE: the virtual rig cannot go on (ran past its noise record)
+FLAG_RIG_FAULT = 0x0020  # STATE: the virtual rig cannot go on (noise record ended, or diverged)
 
 _HEADER = struct.Struct("<4sBBHI")  # magic, version, type, flags, seq
 _CRC = struct.Struct("<I")

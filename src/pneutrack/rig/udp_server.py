@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from pneutrack.errors import ParameterError
+from pneutrack.errors import ParameterError, RigFault
 from pneutrack.plant import Plant
 from pneutrack.rig.protocol import (
     COMMAND,
@@ -148,7 +148,7 @@ class RigServer:
     def _advance(self, counts: tuple[int, int]) -> None:
         try:
             self.vrig.write(counts)
-        except ParameterError:
+        except (ParameterError, RigFault):  # ran past its noise record, or diverged
             self.s.rig_fault = True
             raise
         self.s.k += 1
@@ -199,7 +199,7 @@ class RigServer:
                 self._advance(s.held)
             s.held = (int(ca), int(cb))
             self._advance(s.held)
-        except ParameterError:
+        except (ParameterError, RigFault):
             c = self.cal.centre_counts
             s.held = (c, c)
             return self._state_frame(FLAG_REJECTED)
