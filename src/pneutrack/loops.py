@@ -31,7 +31,7 @@ from pneutrack._types import METHODS, Array, CArray
 from pneutrack.design import Design, assemble, check_name, realize
 from pneutrack.errors import DesignError
 from pneutrack.linear import H_eval, plant_ss
-from pneutrack.lti import SS, FrequencyResponse, discretize
+from pneutrack.lti import SS, FrequencyResponse, discretize, step_response
 
 __all__ = [
     "ClosedLoop",
@@ -93,13 +93,7 @@ class ClosedLoop:
                 raise DesignError("a continuous closed loop needs Ts to compute a step response")
             G = discretize(SS(self.A, self.B, self.C, self.D), Ts, "zoh")
             Ad, Bd = G.A, G.B
-        n, m = Bd.shape
-        out = np.empty((n_samples, self.C.shape[0], m))
-        X = np.zeros((n, m))
-        for k in range(n_samples):
-            out[k] = self.C @ X + self.D
-            X = Ad @ X + Bd
-        return out
+        return step_response(Ad, Bd, self.C, self.D, n_samples)
 
 
 def _closed_loop(d: Design, name: str, with_d: bool = False) -> ClosedLoop:

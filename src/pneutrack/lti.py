@@ -13,7 +13,7 @@ the rig:
 * :func:`discretize`, Tustin (bilinear, no prewarping) or zero-order-hold sampling;
 * :class:`FrequencyResponse`, the data a frequency-response figure reads.
 
-Only numpy at import; scipy.linalg is imported inside :func:`discretize` for ZOH only.
+Only numpy: sampling uses :func:`expm` (Pade 13 with scaling and squaring), so nothing\nhere imports scipy.
 """
 
 from __future__ import annotations
@@ -48,6 +48,8 @@ __all__ = [
     "balance",
     "pbh_minimal",
     "discretize",
+    "expm",
+    "step_response",
 ]
 
 
@@ -285,13 +287,17 @@ def balance(G: SS, in_scale: Array, sweeps: int = 50) -> SS:
         return G
     A, B, C = G.A.copy(), G.B.copy(), G.C.copy()
     Bw = B * in_scale[None, :]
+
+    def norm(v: Array) -> float:  # the 2-norm exactly as np.linalg.norm computes it
+        return math.sqrt(float(v.dot(v)))
+
     for _ in range(sweeps):
         changed = False
         for i in range(n):
-            r = math.hypot(float(np.linalg.norm(np.delete(A[i], i))), float(np.linalg.norm(Bw[i])))
-            c = math.hypot(
-                float(np.linalg.norm(np.delete(A[:, i], i))), float(np.linalg.norm(C[:, i]))
-            )
+            off_row = np.concatenate((A[i, :i], A[i, i + 1 :]))
+            off_col = np.concatenate((A[:i, i], A[i + 1 :, i]))
+            r = math.hypot(norm(off_row), norm(Bw[i]))
+            c = math.hypot(norm(off_col), norm(C[:, i]))
             if r == 0.0 or c == 0.0:
                 continue
             f = 2.0 ** round(0.5 * math.log2(r / c))
@@ -329,6 +335,78 @@ def pbh_minimal(G: SS, rtol: float = 1e-9) -> tuple[bool, float]:
     return bool(worst > rtol), float(worst)
 
 
+_PADE13 = (
+    64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+    129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+    40840800.0, 960960.0, 16380.0, 182.0, 1.0,
+)  # fmt: skip
+_THETA13 = 5.371920351148152
+
+
+def expm(A: Array) -> Array:
+    """Matrix exponential by scaling and squaring with the [13/13] Pade approximant.
+
+    ``A`` is scaled by ``2^-s`` so that ``||A||_1 <= theta_13 = 5.37``, where the [13/13]
+    approximant ``r(A) = (V - U)^-1 (V + U)`` is accurate to unit round-off, then squared
+    s times (Higham 2005, Algorithm 2.3, with the degree fixed at 13). For the small
+    matrices of this package (a sampled plant or loop, n <= 30) this is what
+    ``scipy.linalg.expm`` computes to round-off, without importing scipy (the tests
+    compare the two).
+
+    References
+    ----------
+    N. J. Higham, "The scaling and squaring method for the matrix exponential revisited",
+    SIAM J. Matrix Anal. Appl. 26(4), 2005.
+    """
+    A = np.asarray(A, dtype=np.float64)
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros((0, 0))
+    norm1 = float(np.max(np.sum(np.abs(A), axis=0)))
+    s = max(0, int(math.ceil(math.log2(norm1 / _THETA13)))) if norm1 > 0 else 0
+    A = A / 2.0**s
+    b = _PADE13
+    eye = np.eye(n)
+    A2 = A @ A
+    A4 = A2 @ A2
+    A6 = A4 @ A2
+    U = A @ (
+        A6 @ (b[13] * A6 + b[11] * A4 + b[9] * A2) + b[7] * A6 + b[5] * A4 + b[3] * A2 + b[1] * eye
+    )
+    V = A6 @ (b[12] * A6 + b[10] * A4 + b[8] * A2) + b[6] * A6 + b[4] * A4 + b[2] * A2 + b[0] * eye
+    X = np.linalg.solve(V - U, V + U)
+    for _ in range(s):
+        X = X @ X
+    return np.asarray(X, dtype=np.float64)
+
+
+def step_response(Ad: Array, Bd: Array, C: Array, D: Array, n_samples: int) -> Array:
+    """Unit-step responses of the sampled system, shape (n_samples, outputs, inputs).
+
+    ``y_k = C x_k + D``, ``x_{k+1} = Ad x_k + Bd``, ``x_0 = 0``, one unit step per input
+    column. Computed in blocks of 32 samples with the powers ``Ad^j`` and the partial sums
+    ``sum_{i<j} Ad^i Bd`` of the block, so the recursion runs once per block instead of
+    once per sample; it equals the sample-by-sample recursion to round-off.
+    """
+    n, m = Bd.shape
+    blk = max(1, min(32, n_samples))
+    P = np.empty((blk, n, n))
+    S = np.empty((blk, n, m))
+    P[0] = np.eye(n)
+    S[0] = 0.0
+    for j in range(1, blk):
+        P[j] = Ad @ P[j - 1]
+        S[j] = Ad @ S[j - 1] + Bd
+    out = np.empty((n_samples, C.shape[0], m))
+    X = np.zeros((n, m))
+    for start in range(0, n_samples, blk):
+        nb = min(blk, n_samples - start)
+        Xs = P[:nb] @ X + S[:nb]
+        out[start : start + nb] = C @ Xs + D
+        X = Ad @ Xs[nb - 1] + Bd
+    return out
+
+
 def discretize(G: SS, Ts: float, method: str) -> SS:
     """Sample ``G`` at ``Ts``: Tustin (bilinear, no prewarping) or zero-order hold.
 
@@ -359,8 +437,6 @@ def discretize(G: SS, Ts: float, method: str) -> SS:
         Cd = np.linalg.solve(ima.T, C.T).T
         Dd = D + alpha * (C @ Bd)
         return SS(np.asarray(Ad), np.asarray(Bd), np.ascontiguousarray(Cd), np.asarray(Dd))
-    from scipy.linalg import expm
-
     m = B.shape[1]
     em = np.vstack([np.hstack([A, B]), np.zeros((m, n + m))])
     ms = expm(Ts * em)[:n, :]

@@ -1,0 +1,155 @@
+"""Per-run overhead: whole-process `simulate`, in-process set-up of a new rig, `reproduce`.
+
+Run:  python benchmarks/bench_overhead.py [--baseline REV] [--repeats N] [--skip-reproduce]
+
+Measures, for this checkout and, in the same run, for a baseline revision (default
+``ea1fea7``, the last commit before the architecture step) taken with ``git archive``:
+
+1. ``python -m pneutrack simulate --scenario fig8a --controller proposed --plant rig``
+   as a whole process, with a warm numba cache (median of N);
+2. in one process, a *new* rig's set-up: ``make_plant(rig, "rig")`` plus
+   ``build_controller(rig, "proposed")`` for rigs that differ in ``[paper] B`` (nothing
+   cached), median over 20 rigs after one warm-up;
+3. ``python -m pneutrack reproduce`` warm (median of N) and on a fresh copy of the package
+   (no ``__pycache__``: no bytecode and no numba cache, as after ``pip install``).
+
+Each version runs from its own copy of ``src/`` in a temporary directory (``PYTHONPATH``),
+so their caches do not mix. The machine is shared: medians, and ratios baseline / now.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SETUP_SCRIPT = r"""
+import dataclasses, statistics, sys, time
+t0 = time.perf_counter()
+from pneutrack.params import load_rig
+from pneutrack.plant import make_plant
+try:
+    from pneutrack.discrete import build_controller
+except ImportError:  # before the architecture step
+    from pneutrack.design import build_controller
+rig = load_rig(None)
+make_plant(rig, "rig"); build_controller(rig, "proposed")  # warm-up: kernels, imports
+ts, tp = [], []
+for i in range(20):
+    p = dataclasses.replace(rig.paper, B=rig.paper.B * (1.0 + 0.003 * (i + 1)))
+    r = dataclasses.replace(rig, paper=p)
+    a = time.perf_counter(); make_plant(r, "rig"); b = time.perf_counter()
+    build_controller(r, "proposed"); c = time.perf_counter()
+    ts.append(c - a); tp.append(b - a)
+print(statistics.median(ts), statistics.median(tp))
+"""
+
+
+def copy_src(rev: str | None, dest: Path) -> Path:
+    """``src/`` of revision ``rev`` (git archive), or of this working tree, into ``dest``."""
+    dest.mkdir(parents=True)
+    if rev is None:
+        shutil.copytree(
+            ROOT / "src" / "pneutrack",
+            dest / "pneutrack",
+            ignore=shutil.ignore_patterns("__pycache__"),
+        )
+    else:
+        archive = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", rev, "src/pneutrack"],
+            check=True,
+            capture_output=True,
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+        shutil.move(str(dest / "src" / "pneutrack"), str(dest / "pneutrack"))
+    return dest
+
+
+def run(src: Path, args: list[str], cwd: Path) -> float:
+    """Wall time [s] of ``python -m pneutrack ARGS`` with ``src`` first on the path."""
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    t0 = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-m", "pneutrack", *args],
+        cwd=cwd,
+        env=env,
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    return time.perf_counter() - t0
+
+
+def setup_times(src: Path) -> tuple[float, float]:
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    out = subprocess.run(
+        [sys.executable, "-c", SETUP_SCRIPT], env=env, check=True, capture_output=True, text=True
+    ).stdout.split()
+    return float(out[0]), float(out[1])
+
+
+def clear_caches(src: Path) -> None:
+    for d in src.rglob("__pycache__"):
+        shutil.rmtree(d)
+
+
+def measure(src: Path, work: Path, repeats: int, with_reproduce: bool) -> dict[str, float]:
+    sim_args = ["simulate", "--scenario", "fig8a", "--controller", "proposed", "--plant", "rig"]
+    res: dict[str, float] = {}
+    if with_reproduce:
+        clear_caches(src)
+        res["reproduce_fresh"] = run(src, ["reproduce", "--out", str(work / "fresh")], work)
+        res["reproduce_warm"] = statistics.median(
+            run(src, ["reproduce", "--out", str(work / f"warm{i}")], work) for i in range(repeats)
+        )
+    run(src, [*sim_args, "--out", str(work / "sim-warmup")], work)
+    res["simulate"] = statistics.median(
+        run(src, [*sim_args, "--out", str(work / f"sim{i}")], work) for i in range(repeats)
+    )
+    res["setup_new_rig"], res["calibration_new_rig"] = setup_times(src)
+    return res
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", default="ea1fea7", help="git revision of the baseline")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--skip-reproduce", action="store_true")
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        t = Path(tmp)
+        versions = {
+            f"baseline {a.baseline}": copy_src(a.baseline, t / "base"),
+            "this checkout": copy_src(None, t / "head"),
+        }
+        results = {}
+        for label, src in versions.items():
+            work = t / f"work-{label.split()[0]}"
+            work.mkdir()
+            results[label] = measure(src, work, a.repeats, not a.skip_reproduce)
+    base, head = results.values()
+    print(f"{os.cpu_count()} cores; medians of {a.repeats} (set-up: median of 20 rigs)")
+    print(f"{'quantity':<44s} {'baseline':>10s} {'now':>10s} {'ratio':>7s}  target")
+    rows = [
+        ("simulate fig8a proposed, whole process [s]", "simulate", 1.0, "<= 0.8 s"),
+        ("new rig: calibration + build [ms]", "setup_new_rig", 1e3, "<= 20 ms"),
+        ("new rig: calibration alone [ms]", "calibration_new_rig", 1e3, ""),
+        ("reproduce, warm [s]", "reproduce_warm", 1.0, "<= 5 s"),
+        ("reproduce, fresh copy (no caches) [s]", "reproduce_fresh", 1.0, "<= 12 s"),
+    ]
+    for label, key, scale, target in rows:
+        if key in head:
+            b, h = base[key] * scale, head[key] * scale
+            print(f"{label:<44s} {b:10.3f} {h:10.3f} {b / h:7.1f}  {target}")
+
+
+if __name__ == "__main__":
+    main()
