@@ -13,7 +13,8 @@ the rig:
 * :func:`discretize`, Tustin (bilinear, no prewarping) or zero-order-hold sampling;
 * :class:`FrequencyResponse`, the data a frequency-response figure reads.
 
-Only numpy: sampling uses :func:`expm` (Pade 13 with scaling and squaring), so nothing\nhere imports scipy.
+Only numpy: sampling uses :func:`expm` (Pade 13 with scaling and squaring), so nothing
+here imports scipy.
 """
 
 from __future__ import annotations
