@@ -106,7 +106,7 @@ def test_skip_policy_drops_passed_deadlines_and_rig_holds_command(rig: Rig, plan
     k = np.rint(t / rig.timing.Ts).astype(int)
     assert 101 not in k and 102 not in k and 103 in k
     assert res["missed"][100] == 2.0
-    assert res.timing["missed_deadlines"] == 2
+    assert res.timing.missed_deadlines == 2
     assert len(res) == 498
     # The virtual rig held the last command over the two skipped samples.
     assert inner.counters()["catch_up_samples"] == 2
@@ -132,7 +132,7 @@ def test_catch_up_policy_serves_every_sample(rig: Rig, plant) -> None:  # type: 
     # 101 starts 1.5 Ts late (missed), 102 0.5 Ts late, then on time again.
     np.testing.assert_allclose(late[101:104], [1.5e-3, 0.5e-3, 0.0], rtol=0, atol=1e-12)
     assert res["missed"][101] == 1.0 and res["missed"][102] == 0.0
-    assert res.timing["overruns"] >= 2
+    assert res.timing.overruns >= 2
 
 
 def test_bad_arguments(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]

@@ -158,7 +158,7 @@ def test_watchdog_after_consecutive_missed_deadlines() -> None:
     assert_tripped_safe(res, inner, be, "watchdog")
     assert res.trip.sample == 200
     assert res.trip.values["consecutive_missed"] == 6.0
-    assert res.timing["missed_deadlines"] == 9
+    assert res.timing.missed_deadlines == 9
 
 
 def test_watchdog_counts_consecutive_only() -> None:
@@ -171,7 +171,7 @@ def test_watchdog_counts_consecutive_only() -> None:
         clock=clock,
     )
     assert res.status == "completed"  # 2 missed at a time, each followed by on-time samples
-    assert res.timing["missed_deadlines"] > 10
+    assert res.timing.missed_deadlines > 10
 
 
 def test_interlock_unit_order_and_limiter() -> None:

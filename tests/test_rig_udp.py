@@ -307,7 +307,7 @@ def test_loop_against_server_process_in_real_time(relaxed_server: Server) -> Non
     be = UdpBackend("127.0.0.1", relaxed_server.port, rig, timeout=0.5e-3, max_missed=50)
     res = run_loop(be, build_controller(rig, "p"), refs, rig=rig, clock=MonotonicClock())
     assert res.status == "completed", res.status
-    assert res.timing["clock"] == "real"
+    assert res.timing.clock == "real"
     assert res["x"][-1] == pytest.approx(refs[-1, 1], abs=5e-3)
 
 

@@ -31,6 +31,7 @@ __all__ = [
     "METHODS",
     "PLANTS",
     "OVERRUN_POLICIES",
+    "JsonDict",
 ]
 
 Array = NDArray[np.float64]
@@ -38,6 +39,10 @@ Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
 """Complex array (frequency responses, poles)."""
 BoolArray = NDArray[np.bool_]
+JsonDict = dict[str, object]
+"""A JSON object on its way to a file (a manifest, a log header): keys, then any JSON value.
+
+Not for data that flows between modules: that has a dataclass."""
 
 CHANNELS: tuple[str, ...] = (
     "t", "F_ref", "x_ref", "F", "x", "F_meas", "x_meas",

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pneutrack._types import JsonDict
 from pneutrack.params import PaperParams, Rig
 from pneutrack.plant import NX, PAPER, Plant
 
@@ -267,7 +268,7 @@ class Comparison:
     poles_lin: CArray
     lin: LinearModel
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JsonDict:
         """JSON-ready summary (SI units)."""
 
         def cplx(z: CArray) -> list[list[float]]:

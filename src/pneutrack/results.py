@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from pneutrack._types import CHANNELS, LOOP_CHANNELS, Array
+from pneutrack._types import CHANNELS, LOOP_CHANNELS, Array, JsonDict
 from pneutrack.errors import ParameterError
 from pneutrack.params import Rig, rig_to_toml
 
@@ -45,6 +45,8 @@ __all__ = [
     "make_manifest",
     "save_run",
     "timing_stats",
+    "TimingStats",
+    "Spread",
 ]
 
 
@@ -209,14 +211,14 @@ def make_manifest(
     rig: Rig,
     seed: int | None,
     extra: Mapping[str, Any] | None = None,
-) -> dict[str, Any]:
+) -> JsonDict:
     """The manifest of a run: package version, command line, rig, seed, platform."""
     import numba
     import scipy
 
     from pneutrack import __version__
 
-    man: dict[str, Any] = {
+    man: JsonDict = {
         "pneutrack_version": __version__,
         "command": list(command) if command is not None else None,
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -264,22 +266,79 @@ def save_run(
     return d
 
 
-def timing_stats(data: Array, Ts: float, realtime: bool) -> dict[str, Any]:
+@dataclass(frozen=True)
+class Spread:
+    """Median, 99th percentile and maximum of a quantity (NaN when there are no samples)."""
+
+    median: float
+    p99: float
+    max: float
+
+    @classmethod
+    def of(cls, v: Array) -> Spread:
+        """The spread of the samples ``v``."""
+        if not len(v):
+            return cls(math.nan, math.nan, math.nan)
+        return cls(float(np.median(v)), float(np.percentile(v, 99)), float(np.max(v)))
+
+    def to_dict(self) -> dict[str, float]:
+        """JSON-ready form."""
+        return {"median": self.median, "p99": self.p99, "max": self.max}
+
+
+@dataclass(frozen=True)
+class TimingStats:
+    """How a real-time run kept its deadlines (:func:`timing_stats`).
+
+    Attributes
+    ----------
+    clock : {'real', 'fake'}
+        A fake clock (``run --fast``, tests) makes the times void.
+    Ts : float
+        Sampling period [s].
+    samples : int
+        Samples served.
+    lateness_us, compute_us : Spread
+        Wake-up lateness and compute time of the served samples [us].
+    overruns : int
+        Samples whose lateness plus compute time exceeded Ts.
+    missed_deadlines : int
+        Deadlines dropped (the loop's 'missed' column summed).
+    """
+
+    clock: str
+    Ts: float
+    samples: int
+    lateness_us: Spread
+    compute_us: Spread
+    overruns: int
+    missed_deadlines: int
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready form (the manifest's ``timing``)."""
+        return {
+            "clock": self.clock,
+            "Ts": self.Ts,
+            "samples": self.samples,
+            "lateness_us": self.lateness_us.to_dict(),
+            "compute_us": self.compute_us.to_dict(),
+            "overruns": self.overruns,
+            "missed_deadlines": self.missed_deadlines,
+        }
+
+
+def timing_stats(data: Array, Ts: float, realtime: bool) -> TimingStats:
     """Lateness and compute-time statistics [us] and deadline counts of loop rows."""
     j = LOOP_CHANNELS.index
     late = data[:, j("lateness")] * 1e6
     comp = data[:, j("compute_time")] * 1e6
     missed = data[:, j("missed")]
-    out: dict[str, Any] = {"clock": "real" if realtime else "fake", "Ts": Ts, "samples": len(data)}
-    for name, v in (("lateness_us", late), ("compute_us", comp)):
-        if len(v):
-            out[name] = {
-                "median": float(np.median(v)),
-                "p99": float(np.percentile(v, 99)),
-                "max": float(np.max(v)),
-            }
-        else:
-            out[name] = {"median": math.nan, "p99": math.nan, "max": math.nan}
-    out["overruns"] = int(np.sum((late + comp) > Ts * 1e6)) if len(v) else 0
-    out["missed_deadlines"] = int(np.sum(missed)) if len(missed) else 0
-    return out
+    return TimingStats(
+        clock="real" if realtime else "fake",
+        Ts=Ts,
+        samples=len(data),
+        lateness_us=Spread.of(late),
+        compute_us=Spread.of(comp),
+        overruns=int(np.sum((late + comp) > Ts * 1e6)) if len(comp) else 0,
+        missed_deadlines=int(np.sum(missed)) if len(missed) else 0,
+    )

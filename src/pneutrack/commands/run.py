@@ -220,11 +220,11 @@ def run(args: argparse.Namespace) -> int:
         },
     )  # fmt: skip
     tm = result.timing
-    late = tm["lateness_us"]
+    late = tm.lateness_us
     print(
         f"{scenario.name} / {ctrl.name} / {args.backend}: {result.status}, {len(result)} of "
-        f"{len(refs)} samples; lateness median {late['median']:.1f} us, p99 {late['p99']:.1f} us, "
-        f"max {late['max']:.1f} us; {tm['missed_deadlines']} missed deadlines -> {out}",
+        f"{len(refs)} samples; lateness median {late.median:.1f} us, p99 {late.p99:.1f} us, "
+        f"max {late.max:.1f} us; {tm.missed_deadlines} missed deadlines -> {out}",
         file=sys.stderr,
     )
     if result.status == "completed":

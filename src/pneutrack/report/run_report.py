@@ -229,7 +229,7 @@ def _timing(run: RunDir) -> tuple[dict[str, Any] | None, str]:
     if run.kind != "rig run" or run.result.channels != LOOP_CHANNELS:
         return None, ""
     realtime = str(run.manifest.get("clock", "")).startswith("monotonic")
-    return timing_stats(run.result.data, run.Ts, realtime), "log"
+    return timing_stats(run.result.data, run.Ts, realtime).to_dict(), "log"
 
 
 def _partial_reasons(run: RunDir) -> list[str]:

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pneutrack._types import JsonDict
 from pneutrack.errors import RigFault
 from pneutrack.sensors import Calibration
 
@@ -84,7 +85,7 @@ class RigBackend(ABC):
         self.state = LifecycleState.UNCONFIGURED
         c = calibration.centre_counts
         self.command_counts: tuple[int, int] = (c, c)
-        self.events: list[dict[str, Any]] = []
+        self.events: list[JsonDict] = []
         self.fault_reason: str | None = None
 
     # --- hooks a back-end implements -----------------------------------------------------

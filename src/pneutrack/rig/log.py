@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from pneutrack._types import JsonDict
 from pneutrack.results import write_json
 
 __all__ = ["ChunkedLog", "RunRecorder"]
@@ -158,7 +159,7 @@ class RunRecorder:
         """Write ``manifest.json`` with ``status: "running"``."""
         write_json(self.dir / "manifest.json", {**self.manifest, "status": "running"})
 
-    def finish(self, status: str, **extra: Any) -> dict[str, Any]:
+    def finish(self, status: str, **extra: Any) -> JsonDict:
         """Write the final manifest with ``status`` and ``extra``; returns it."""
         man = {**self.manifest, **extra, "status": status}
         write_json(self.dir / "manifest.json", man)

@@ -45,16 +45,15 @@ from __future__ import annotations
 import gc
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from pneutrack._types import LOOP_CHANNELS, OVERRUN_POLICIES
+from pneutrack._types import LOOP_CHANNELS, OVERRUN_POLICIES, JsonDict
 from pneutrack.discrete import StateSpaceController
 from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import Rig
-from pneutrack.results import SimResult, timing_stats
+from pneutrack.results import SimResult, TimingStats, timing_stats
 from pneutrack.rig.clock import Clock, MonotonicClock
 from pneutrack.rig.interface import LifecycleState, RigBackend
 from pneutrack.rig.log import ChunkedLog
@@ -84,8 +83,8 @@ class LoopResult:
     trip : Trip or None
         The interlock that stopped the run.
     samples_planned : int
-    timing : dict
-        :func:`timing_stats` of the served samples.
+    timing : TimingStats
+        :func:`pneutrack.results.timing_stats` of the served samples.
     interlocks : dict
         Limits in force, trips, samples changed by the reference rate limiter.
     backend : dict
@@ -96,11 +95,11 @@ class LoopResult:
     status: str
     trip: Trip | None
     samples_planned: int
-    timing: dict[str, Any]
-    interlocks: dict[str, Any]
-    backend: dict[str, Any]
+    timing: TimingStats
+    interlocks: JsonDict
+    backend: JsonDict
     channels: tuple[str, ...] = LOOP_CHANNELS
-    meta: dict[str, Any] = field(default_factory=dict)
+    meta: JsonDict = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> Array:
         return self.data[:, self.channels.index(name)]
@@ -112,13 +111,13 @@ class LoopResult:
         """The same samples as a :class:`pneutrack.results.SimResult` (all columns)."""
         return SimResult(self.data, {**self.meta, "status": self.status}, self.channels)
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> JsonDict:
         """Manifest-ready summary (status, timing, interlocks, back-end)."""
         return {
             "status": self.status,
             "samples": len(self),
             "samples_planned": self.samples_planned,
-            "timing": self.timing,
+            "timing": self.timing.to_dict(),
             "interlocks": self.interlocks,
             "backend": self.backend,
         }

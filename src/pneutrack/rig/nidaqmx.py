@@ -34,6 +34,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from pneutrack._types import JsonDict
 from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import Rig
 from pneutrack.rig.interface import RigBackend
@@ -170,7 +171,7 @@ class NidaqmxBackend(RigBackend):
         nd = self._module if self._module is not None else _import_nidaqmx()
         self._module = nd
         c, cal = self.config, self.calibration
-        kw: dict[str, Any] = {}
+        kw: JsonDict = {}
         if c.ai_terminal != "DEFAULT":
             kw["terminal_config"] = getattr(nd.constants.TerminalConfiguration, c.ai_terminal)
         try:

@@ -41,6 +41,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from pneutrack._types import JsonDict
 from pneutrack.params import SafetyParams
 from pneutrack.sensors import Calibration
 
@@ -70,7 +71,7 @@ class Trip:
     interlock: str
     sample: int
     t: float
-    values: dict[str, Any] = field(default_factory=dict)
+    values: JsonDict = field(default_factory=dict)
 
     def describe(self) -> str:
         """One line: interlock, time and values."""
@@ -78,7 +79,7 @@ class Trip:
         when = f"t = {self.t:.4f} s (sample {self.sample})"
         return f"interlock {self.interlock} tripped at {when}: {vals}"
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> JsonDict:
         """JSON-ready form for the manifest."""
         return {
             "interlock": self.interlock,
