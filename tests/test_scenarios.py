@@ -10,18 +10,87 @@ import pytest
 
 from pneutrack.errors import ScenarioError
 from pneutrack.params import Rig
-from pneutrack.scenarios import SCENARIOS, load_scenario, parse_scenario
+from pneutrack.scenarios import SCENARIOS, PaperInfo, load_scenario, parse_scenario
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_builtin_scenarios_load_check_and_round_trip(name: str, rig: Rig) -> None:
     sc = load_scenario(name, rig)
-    assert sc.name == name and sc.steady and sc.paper_figure
+    assert sc.name == name and sc.steady and sc.paper.figure and sc.paper.controllers
     again = parse_scenario(tomllib.loads(sc.to_toml()), sc.source)
     assert again == sc
     r = sc.references(rig)
     assert r.shape == (round(sc.duration / rig.timing.Ts), 2)
     np.testing.assert_array_equal(r[0], [rig.paper.F0, rig.paper.x0])
+
+
+def test_builtin_paper_metadata_is_consistent() -> None:
+    """compare_with names a builtin with the same references, other controllers, and
+    points back; figures group by panel ("Fig. 7(a)" is in "Fig. 7")."""
+    by = {n: load_scenario(n) for n in SCENARIOS}
+    pairs = {n: sc.paper.compare_with for n, sc in by.items() if sc.paper.compare_with}
+    assert pairs == {"fig7a": "fig8a", "fig7b": "fig8b", "fig8a": "fig7a", "fig8b": "fig7b"}
+    for n, other in pairs.items():
+        a, b = by[n], by[other]
+        assert (a.steps, a.sines, a.steady) == (b.steps, b.sines, b.steady)
+        assert not set(a.paper.controllers) & set(b.paper.controllers)
+        assert b.paper.compare_with == n
+    assert by["fig7a"].paper.figure_group == "Fig. 7"
+    assert by["fig10b"].paper.figure_group == "Fig. 10"
+    kinds = {n: sc.reference_kind for n, sc in by.items()}
+    assert kinds == {
+        "fig7a": "steps", "fig7b": "steps", "fig8a": "steps", "fig8b": "steps",
+        "fig9a": "step/sine", "fig9b": "step/sine", "fig10a": "sine/sine", "fig10b": "sine/sine",
+    }  # fmt: skip
+    assert by["fig8b"].step_heights("F") == (-500.0,)
+
+
+def test_metadata_round_trips_and_legacy_files_are_read() -> None:
+    sc = parse_scenario(
+        tomllib.loads(
+            'name = "a-x"\nduration = 2.0\nderived_from = "a"\n'
+            '[paper]\nfigure = "Fig. 7(c)"\ncontrollers = ["p"]\ncompare_with = "b"\n'
+        )
+    )
+    assert sc.paper == PaperInfo("Fig. 7(c)", ("p",), "b") and sc.derived_from == "a"
+    assert parse_scenario(tomllib.loads(sc.to_toml())) == sc
+    old = parse_scenario(
+        tomllib.loads('name = "a"\nduration = 1\npaper_figure = "Fig. 8(a)"\n'
+                      'paper_controllers = ["proposed"]\n')
+    )  # fmt: skip
+    assert old.paper == PaperInfo("Fig. 8(a)", ("proposed",))
+    assert old.paper_figure == "Fig. 8(a)" and old.paper_controllers == ("proposed",)
+
+
+@pytest.mark.parametrize(
+    ("text", "needle"),
+    [
+        (
+            '[paper]\nfigur = "Fig. 1"\n',
+            "[paper]: unknown key 'figur', allowed compare_with, controllers, figure",
+        ),
+        (
+            '[paper]\ncontrollers = ["pid"]\n',
+            "[paper]: controllers has 'pid', allowed p, noninteracting, proposed",
+        ),
+        ('[paper]\ncontrollers = "p"\n', "[paper]: controllers = 'p' must be a list of strings"),
+        ("[paper]\nfigure = 7\n", "[paper]: figure = 7 must be a string"),
+        ('[paper]\ncompare_with = "a"\n', "compare_with = 'a' must be the name of another"),
+        ("paper = 1\n", "[paper] must be a table"),
+        ('derived_from = "a"\n', "derived_from = 'a' must be the name of another scenario"),
+        (
+            'paper_figure = "Fig. 1"\n[paper]\nfigure = "Fig. 1"\n',
+            "'paper_figure' and a [paper] table",
+        ),
+    ],
+)
+def test_bad_paper_metadata_is_refused(tmp_path: Path, text: str, needle: str) -> None:
+    f = tmp_path / "s.toml"
+    f.write_text('name = "a"\nduration = 1\n' + text)
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(f)
+    assert needle in str(exc.value)
+    assert "scenario 'a'" in str(exc.value)
 
 
 def test_fig7a_references(rig: Rig) -> None:

@@ -43,7 +43,7 @@ import numpy as np
 from pneutrack.errors import ParameterError, ScenarioError, SimulationDiverged
 from pneutrack.params import Rig, load_rig
 from pneutrack.results import SimResult, read_json, read_log_csv, save_run, write_json
-from pneutrack.scenarios import SCENARIOS, Scenario, load_scenario
+from pneutrack.scenarios import SCENARIOS, PaperInfo, Scenario, load_scenario
 
 __all__ = [
     "DEFAULT_OUT",
@@ -140,8 +140,8 @@ def interaction_scenarios(base: Scenario) -> tuple[Scenario, Scenario]:
                 description=f"{base.description}: only the {ch}_ref steps, {other}_ref held "
                 f"(interaction run)",
                 steps=steps,
-                paper_figure="",
-                paper_controllers=(),
+                paper=PaperInfo(),
+                derived_from=base.name,
                 source=f"derived:{base.name}",
             )
         )
@@ -210,8 +210,8 @@ def plan(
                 base,
                 name=f"{base.name}-{suffix}",
                 description=f"{base.description}; diagnostic: {what}",
-                paper_figure="",
-                paper_controllers=(),
+                paper=PaperInfo(),
+                derived_from=base.name,
                 source=f"derived:{base.name}",
             )
             specs.append(RunSpec(sc, "proposed", plant, seed, group="diagnostic", **kw))

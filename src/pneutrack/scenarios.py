@@ -5,8 +5,11 @@ A scenario file::
     name = "fig8a"
     description = "Steps of +500 N and +0.05 m"
     duration = 5.0                                   # s
-    paper_figure = "Fig. 8(a)"                       # optional
-    paper_controllers = ["proposed"]                 # optional: what the paper ran
+    derived_from = "fig8a"                           # optional: built from that scenario
+    [paper]                                          # optional: what it is in the paper
+    figure = "Fig. 8(a)"                             # the figure it reproduces
+    controllers = ["proposed"]                       # the controllers the paper shows on it
+    compare_with = "fig7a"                           # the same references, other controllers
     [F_ref]                                          # N, deviation from F0
     steps = [{ t = 0.5, height = 500.0 }]
     sines = [{ t = 0.5, amplitude = 300.0, frequency = 0.5, phase = 0.0 }]   # Hz, rad
@@ -18,14 +21,22 @@ A scenario file::
 Each reference is the sum of its steps ``height * 1(t >= t)`` and its sines
 ``amplitude * sin(2 pi frequency (t - t0) + phase) * 1(t >= t0)``. A scenario whose
 references leave the rig's soft position limits or force limit ([safety] table) is refused.
+
+The ``[paper]`` table is what the claims of :mod:`pneutrack.report.claims` select runs by:
+the scenarios of a figure (``figure`` without its panel, e.g. "Fig. 7"), the controllers the
+paper shows on each, and ``compare_with``, the scenario with the same references shown with
+other controllers (Fig. 7(a) with P, Fig. 8(a) with the proposed controller). Files written
+before the table existed give ``paper_figure`` and ``paper_controllers`` at the top level;
+they are still read (not both forms in one file).
 """
 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -33,10 +44,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pneutrack._types import CONTROLLERS
 from pneutrack.errors import ScenarioError
 from pneutrack.params import Rig, read_toml
 
-__all__ = ["SCENARIOS", "Scenario", "Step", "Sine", "load_scenario", "parse_scenario"]
+__all__ = [
+    "SCENARIOS",
+    "PaperInfo",
+    "Scenario",
+    "Step",
+    "Sine",
+    "load_scenario",
+    "parse_scenario",
+]
 
 Array = NDArray[np.float64]
 
@@ -64,9 +84,55 @@ class Sine:
     phase: float = 0.0
 
 
+_PANEL = re.compile(r"\s*\([^()]*\)\s*$")
+
+
+@dataclass(frozen=True)
+class PaperInfo:
+    """What a scenario is in the paper (the ``[paper]`` table); empty for other scenarios.
+
+    Attributes
+    ----------
+    figure : str
+        The figure the scenario reproduces, e.g. "Fig. 7(a)"; "" when none.
+    controllers : tuple of str
+        The controllers the paper shows on it (names of :data:`pneutrack._types.CONTROLLERS`).
+    compare_with : str
+        Name of the scenario with the same references that the paper shows with other
+        controllers ("fig8a" for fig7a); "" when none.
+    """
+
+    figure: str = ""
+    controllers: tuple[str, ...] = ()
+    compare_with: str = ""
+
+    @property
+    def figure_group(self) -> str:
+        """The figure without its panel: "Fig. 7(a)" gives "Fig. 7"."""
+        return _PANEL.sub("", self.figure)
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario; see the module docstring for the file format."""
+    """A validated scenario; see the module docstring for the file format.
+
+    Attributes
+    ----------
+    name, description : str
+    duration : float
+        [s].
+    steps, sines : tuple
+        Reference events; heights and amplitudes are deviations from (F0, x0) [N, m].
+    steady : tuple of (t0, t1)
+        Steady-state windows [s].
+    paper : PaperInfo
+        What the scenario is in the paper.
+    derived_from : str
+        Name of the scenario this one was built from (the interaction halves and the
+        diagnostics of :mod:`pneutrack.reproduce`); "" for a scenario of its own.
+    source : str
+        Where it was read from (not written by :meth:`to_toml`).
+    """
 
     name: str
     description: str
@@ -74,9 +140,33 @@ class Scenario:
     steps: tuple[Step, ...]
     sines: tuple[Sine, ...]
     steady: tuple[tuple[float, float], ...]
-    paper_figure: str = ""
-    paper_controllers: tuple[str, ...] = ()
+    paper: PaperInfo = PaperInfo()
+    derived_from: str = ""
     source: str = ""
+
+    @property
+    def paper_figure(self) -> str:
+        """``paper.figure``."""
+        return self.paper.figure
+
+    @property
+    def paper_controllers(self) -> tuple[str, ...]:
+        """``paper.controllers``."""
+        return self.paper.controllers
+
+    @property
+    def reference_kind(self) -> str:
+        """'steps', 'sine/sine', 'step/sine' (both kinds of events) or 'none'."""
+        if self.steps and self.sines:
+            return "step/sine"
+        if self.steps:
+            return "steps"
+        return "sine/sine" if self.sines else "none"
+
+    def step_heights(self, channel: str) -> tuple[float, ...]:
+        """Heights of the non-zero steps on ``channel`` ('F' [N] or 'x' [m]), in time order."""
+        return tuple(s.height for s in sorted(self.steps, key=lambda s: s.t)
+                     if s.channel == channel and s.height != 0.0)  # fmt: skip
 
     def n_samples(self, rig: Rig) -> int:
         """Number of control samples: round(duration / Ts)."""
@@ -134,10 +224,7 @@ class Scenario:
         if not (math.isfinite(duration) and duration > 0):
             raise ScenarioError(f"duration = {duration!r}: must be > 0 s")
         windows = tuple((a, min(b, duration)) for a, b in self.steady if a < duration)
-        return Scenario(
-            self.name, self.description, float(duration), self.steps, self.sines, windows,
-            self.paper_figure, self.paper_controllers, self.source,
-        )  # fmt: skip
+        return replace(self, duration=float(duration), steady=windows)
 
     def to_toml(self) -> str:
         """TOML text that :func:`parse_scenario` reads back to an equal scenario."""
@@ -150,12 +237,17 @@ class Scenario:
             f"description = {q(self.description)}",
             f"duration = {self.duration!r}",
         ]
-        if self.paper_figure:
-            lines.append(f"paper_figure = {q(self.paper_figure)}")
-        if self.paper_controllers:
-            lines.append(
-                "paper_controllers = [" + ", ".join(q(c) for c in self.paper_controllers) + "]"
-            )
+        if self.derived_from:
+            lines.append(f"derived_from = {q(self.derived_from)}")
+        pp = self.paper
+        if pp != PaperInfo():
+            lines.append("\n[paper]")
+            if pp.figure:
+                lines.append(f"figure = {q(pp.figure)}")
+            if pp.controllers:
+                lines.append("controllers = [" + ", ".join(q(c) for c in pp.controllers) + "]")
+            if pp.compare_with:
+                lines.append(f"compare_with = {q(pp.compare_with)}")
         for ch in ("F", "x"):
             steps = [s for s in self.steps if s.channel == ch]
             sines = [w for w in self.sines if w.channel == ch]
@@ -211,6 +303,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<data>") -> Scenario:
         "name",
         "description",
         "duration",
+        "derived_from",
+        "paper",
         "paper_figure",
         "paper_controllers",
         "F_ref",
@@ -271,15 +365,57 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<data>") -> Scenario:
         if not a < b <= duration + 1e-9:
             raise ScenarioError(f"{w} = [{a}, {b}]: need t0 < t1 <= duration = {duration} s")
         windows.append((a, b))
-    pc = data.get("paper_controllers", [])
-    if not (isinstance(pc, list) and all(isinstance(c, str) for c in pc)):
-        raise ScenarioError(f"{where}: paper_controllers must be a list of strings")
-    fig = data.get("paper_figure", "")
-    if not isinstance(fig, str):
-        raise ScenarioError(f"{where}: paper_figure must be a string")
+    derived = data.get("derived_from", "")
+    if not isinstance(derived, str) or derived == name:
+        raise ScenarioError(
+            f"{where}: derived_from = {derived!r} must be the name of another scenario"
+        )
     return Scenario(
-        name, desc, duration, tuple(steps), tuple(sines), tuple(windows), fig, tuple(pc), source
-    )
+        name, desc, duration, tuple(steps), tuple(sines), tuple(windows),
+        _parse_paper(where, name, data), derived, source,
+    )  # fmt: skip
+
+
+def _parse_paper(where: str, name: str, data: Mapping[str, Any]) -> PaperInfo:
+    """The ``[paper]`` table, or the top-level ``paper_figure`` / ``paper_controllers`` of
+    files written before it existed."""
+    legacy = [k for k in ("paper_figure", "paper_controllers") if k in data]
+    if "paper" in data and legacy:
+        raise ScenarioError(
+            f"{where}: {legacy[0]!r} and a [paper] table: give the figure and the controllers "
+            "in [paper] only (figure, controllers, compare_with)"
+        )
+    if legacy:
+        tab: Mapping[str, Any] = {
+            "figure": data.get("paper_figure", ""),
+            "controllers": data.get("paper_controllers", []),
+        }
+        tw, keys = where, {"figure": "paper_figure", "controllers": "paper_controllers"}
+    else:
+        tab = data.get("paper", {})
+        tw = f"{where} [paper]"
+        if not isinstance(tab, Mapping):
+            raise ScenarioError(f"{tw} must be a table")
+        _keys(tw, tab, {"figure", "controllers", "compare_with"}, set())
+        keys = {"figure": "figure", "controllers": "controllers"}
+    fig = tab.get("figure", "")
+    if not isinstance(fig, str):
+        raise ScenarioError(f"{tw}: {keys['figure']} = {fig!r} must be a string")
+    pc = tab.get("controllers", [])
+    if not (isinstance(pc, list) and all(isinstance(c, str) for c in pc)):
+        raise ScenarioError(f"{tw}: {keys['controllers']} = {pc!r} must be a list of strings")
+    for c in pc:
+        if c not in CONTROLLERS:
+            raise ScenarioError(
+                f"{tw}: {keys['controllers']} has {c!r}, allowed {', '.join(CONTROLLERS)}"
+            )
+    cw = tab.get("compare_with", "")
+    if not isinstance(cw, str) or cw == name:
+        raise ScenarioError(
+            f"{tw}: compare_with = {cw!r} must be the name of another scenario (the same "
+            "references shown with other controllers)"
+        )
+    return PaperInfo(fig, tuple(pc), cw)
 
 
 def load_scenario(name_or_path: str | Path, rig: Rig | None = None) -> Scenario:
