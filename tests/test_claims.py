@@ -27,6 +27,7 @@ from pneutrack.design import design
 from pneutrack.discrete import build_controller
 from pneutrack.loops import linear_summary
 from pneutrack.metrics import (
+    RunMetrics,
     interaction_metrics,
     normalized_step_response,
     run_metrics,
@@ -42,7 +43,7 @@ from pneutrack.sim import simulate
 DISTINCT = ("fig7a", "fig7b", "fig9a", "fig9b", "fig10a", "fig10b")  # fig8x = fig7x references
 
 
-def run(plant: Plant, rig: Rig, controller: str, scenario: str) -> tuple[SimResult, dict]:  # type: ignore[type-arg]
+def run(plant: Plant, rig: Rig, controller: str, scenario: str) -> tuple[SimResult, RunMetrics]:
     sc = load_scenario(scenario, rig)
     res = simulate(plant, build_controller(rig, controller), sc.references(rig), seed=0)
     m = run_metrics(
@@ -76,10 +77,11 @@ def test_p_steady_state_error_on_the_rig(rig: Rig, rig_plant: Plant) -> None:
     """On the rig the mean errors match the derivation to a few per cent (the rig's orifice
     valves are calibrated to Table 1's k_q, k_p0) and P hunts about them (stiction)."""
     _, m = run(rig_plant, rig, "p", "fig7a")
-    assert m["steady"]["e_f"]["mean"] == pytest.approx(12.47, rel=0.05)
-    assert m["steady"]["e_x"]["mean"] == pytest.approx(1.055e-3, rel=0.15)
-    v = m["vibration"]["e_x"]
-    assert v["p2p"] > 1e-3 and 0.5 < v["freq_hz"] < 10.0  # 'slack vibrations', ~2 mm at ~2 Hz
+    assert m.steady.e_f.mean == pytest.approx(12.47, rel=0.05)
+    assert m.steady.e_x.mean == pytest.approx(1.055e-3, rel=0.15)
+    v = m.vibration.e_x
+    assert v.p2p is not None and v.freq_hz is not None
+    assert v.p2p > 1e-3 and 0.5 < v.freq_hz < 10.0  # 'slack vibrations', ~2 mm at ~2 Hz
 
 
 @pytest.mark.parametrize("controller", ["p", "proposed"])
@@ -94,10 +96,10 @@ def test_interaction_single_channel_runs(rig: Rig, rig_plant: Plant, controller:
     rx = simulate(rig_plant, ctrl, xo.references(rig))
     i = interaction_metrics(rf, rx, F_height=500.0, x_height=0.05)
     if controller == "p":
-        assert i["x_from_F"]["relative"] > 0.2 and i["F_from_x"]["relative"] > 0.2
+        assert i.x_from_F.relative > 0.2 and i.F_from_x.relative > 0.2
     else:
-        assert 0.02 < i["x_from_F"]["relative"] < 0.1
-        assert 0.02 < i["F_from_x"]["relative"] < 0.15
+        assert 0.02 < i.x_from_F.relative < 0.1
+        assert 0.02 < i.F_from_x.relative < 0.15
 
 
 def test_linear_loops_decouple_exactly(rig: Rig) -> None:
@@ -117,8 +119,9 @@ def test_proposed_steady_errors_smaller_than_p(rig: Rig, rig_plant: Plant, scena
     _, mp = run(rig_plant, rig, "p", scenario)
     _, mq = run(rig_plant, rig, "proposed", scenario)
     for key in ("e_f", "e_x"):
-        assert mq["steady"][key]["rms"] < mp["steady"][key]["rms"], key
-    assert mq["steady"]["e_f"]["rms"] < 0.15 * mp["steady"]["e_f"]["rms"]
+        q, p = mq.steady.of(key).rms, mp.steady.of(key).rms  # type: ignore[arg-type]
+        assert q is not None and p is not None and q < p, key
+    assert (mq.steady.e_f.rms or 0.0) < 0.15 * (mp.steady.e_f.rms or 0.0)
 
 
 @pytest.mark.parametrize("scenario", ["fig10a", "fig10b"])
@@ -127,7 +130,8 @@ def test_proposed_much_smaller_errors_sine_sine(rig: Rig, rig_plant: Plant, scen
     _, mp = run(rig_plant, rig, "p", scenario)
     _, mq = run(rig_plant, rig, "proposed", scenario)
     for key in ("e_f", "e_x"):
-        assert mq["whole"][key]["rms"] < 0.25 * mp["whole"][key]["rms"], key
+        q, p = mq.whole.of(key).rms, mp.whole.of(key).rms  # type: ignore[arg-type]
+        assert q is not None and p is not None and q < 0.25 * p, key
 
 
 def test_proposed_step_errors_not_smaller_finding(rig: Rig, rig_plant: Plant) -> None:
@@ -140,10 +144,10 @@ def test_proposed_step_errors_not_smaller_finding(rig: Rig, rig_plant: Plant) ->
     lin = linear_summary(design(rig), "proposed")
     assert lin.overshoot_F_pct == pytest.approx(20.1, abs=0.5)
     assert lin.overshoot_x_pct == pytest.approx(57.8, abs=0.5)
-    os = {s["channel"]: s["overshoot_pct"] for s in mq["steps"]}
+    os = {s.channel: s.overshoot_pct for s in mq.steps}
     assert os["F"] > lin.overshoot_F_pct and os["x"] > lin.overshoot_x_pct
-    assert mq["saturation"]["u_b"] > 0.01
-    assert mq["whole"]["e_x"]["rms"] > mp["whole"]["e_x"]["rms"]
+    assert mq.saturation.u_b > 0.01
+    assert (mq.whole.e_x.rms or 0.0) > (mp.whole.e_x.rms or 0.0)
 
 
 def test_proposed_limit_cycle_is_friction(rig: Rig, rig_plant: Plant) -> None:
@@ -151,12 +155,13 @@ def test_proposed_limit_cycle_is_friction(rig: Rig, rig_plant: Plant) -> None:
     stiction the proposed controller's integrators hunt, ~3 mm peak-to-peak at ~3 Hz; with
     viscous friction only the steady std drops below 0.02 mm."""
     _, m = run(rig_plant, rig, "proposed", "fig8a")
-    v = m["vibration"]["e_x"]
-    assert v["p2p"] > 2e-3 and 1.0 < v["freq_hz"] < 6.0
-    assert m["steady"]["e_x"]["std"] > 3 * 0.2e-3
+    v = m.vibration.e_x
+    assert v.p2p is not None and v.freq_hz is not None
+    assert v.p2p > 2e-3 and 1.0 < v.freq_hz < 6.0
+    assert (m.steady.e_x.std or 0.0) > 3 * 0.2e-3
     _, mv = run(rig_plant.with_viscous_friction_only(), rig, "proposed", "fig8a")
-    assert mv["steady"]["e_x"]["std"] < 2e-5
-    assert mv["vibration"]["e_x"]["p2p"] < 1e-4
+    assert (mv.steady.e_x.std or 1.0) < 2e-5
+    assert (mv.vibration.e_x.p2p or 1.0) < 1e-4
 
 
 def _small_steps(
@@ -209,11 +214,11 @@ def test_pooled_stats_equals_concatenation() -> None:
 
     rng = np.random.default_rng(3)
     a, b = rng.normal(1.0, 2.0, 500), rng.normal(-0.5, 1.0, 300)
-    got = pooled_stats([error_stats(a), error_stats(b)])
+    got = pooled_stats([error_stats(a).to_dict(), error_stats(b).to_dict()])
     ref = error_stats(np.concatenate([a, b]))
     np.testing.assert_allclose(
         [got["mean"], got["std"], got["rms"]],
-        [ref["mean"], ref["std"], ref["rms"]],
+        [ref.mean, ref.std, ref.rms],
         rtol=1e-12,
         atol=0,
     )

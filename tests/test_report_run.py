@@ -40,7 +40,7 @@ def _expected(d: Path, n_rows: int | None, tmp: Path) -> dict[str, Any]:
         res, steps=sc.steps, steady=sc.steady, scenario=sc.name,
         controller=man["controller"], plant=man["plant"], u_max=rig.valve.u_max,
     )  # fmt: skip
-    write_json(tmp / "expected.json", m)
+    write_json(tmp / "expected.json", m.to_dict())
     out: dict[str, Any] = read_json(tmp / "expected.json")
     return out
 

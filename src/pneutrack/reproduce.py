@@ -229,7 +229,7 @@ def _run_metrics(result: SimResult, spec: RunSpec, rig: Rig) -> dict[str, Any]:
         controller=spec.controller,
         plant=spec.plant,
         u_max=rig.valve.u_max,
-    )
+    ).to_dict()
     m["group"] = spec.group
     m["variant"] = {"viscous_only": spec.viscous_only, "anti_windup": spec.anti_windup}
     m["paper_figure"] = spec.scenario.paper_figure
@@ -454,7 +454,7 @@ def summarize(
             rx = read_log_csv(out / xo / c / "log.csv")
             hf = sum(s["height"] for s in by[(fo, c)]["steps"] if s["channel"] == "F")
             hx = sum(s["height"] for s in by[(xo, c)]["steps"] if s["channel"] == "x")
-            interaction[c] = interaction_metrics(rf, rx, F_height=hf, x_height=hx)
+            interaction[c] = interaction_metrics(rf, rx, F_height=hf, x_height=hx).to_dict()
             interaction[c]["runs"] = [f"{fo}/{c}", f"{xo}/{c}"]
     invariance: dict[str, Any] = {}
     step_sets = {

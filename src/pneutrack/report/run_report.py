@@ -210,7 +210,7 @@ def run_dir_metrics(run: RunDir) -> dict[str, Any]:
         controller=str(man.get("controller", "?")),
         plant=str(man.get("plant", "?")),
         u_max=run.rig.valve.u_max,
-    )
+    ).to_dict()
     m["paper_figure"] = run.scenario.paper_figure
     m["ended"] = run.ended
     m["partial"] = run.partial

@@ -1,8 +1,9 @@
 """Tracking metrics of a closed-loop run: error statistics, step responses, interaction.
 
 Everything here reads a :class:`~pneutrack.results.SimResult` (true outputs, SI units) and a
-scenario's step events and steady-state windows, and returns plain dicts (JSON ready, SI).
-Nothing here plots or touches the filesystem.
+scenario's step events and steady-state windows, and returns frozen records
+(:mod:`pneutrack.metrics.records`, SI) whose ``to_dict`` is their JSON form
+(:mod:`pneutrack.metrics.codec`). Nothing here plots or touches the filesystem.
 
 Definitions (``e = reference - true output``, per channel, ``e_f`` [N] and ``e_x`` [m])
 -------------------------------------------------------------------------------------
@@ -37,7 +38,9 @@ interaction (this module's design)
     position steps (``F_ref`` held at F0). The interaction is the largest ``|e|`` of the
     channel whose reference is held, in absolute units and relative to the held channel's
     own step height in the base scenario (so "2 %" means "as large as the 2 % settling
-    band of that channel's own step"). :func:`interaction_metrics` computes it.
+    band of that channel's own step"). :func:`interaction_metrics` computes it from the
+    two logs, :func:`interaction_from_runs` from the two runs' :class:`RunMetrics` (the
+    held channel's largest |e| is its whole-run ``max_abs``): the same numbers.
     In an ordinary run the ``interaction`` entry is filled only for steps whose other
     reference is constant over the step's window (none of the paper's figures).
 transient invariance
@@ -45,6 +48,8 @@ transient invariance
     their heights, ``(y(t_s + tau) - y(t_s)) / h``, over the first ``horizon`` seconds of
     each step on a channel. 0 for a linear loop; the paper claims it is ~0 for the proposed
     controller ("the transient does not change with the reference") and not for P.
+    :func:`response_spread` is the same over responses already computed with
+    :func:`normalized_step_response`.
 
 References
 ----------
@@ -53,18 +58,45 @@ Paper, Section 5 and Figs. 7-10; NOTES.md, "What the paper reports".
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, Protocol
+from collections.abc import Iterable, Sequence
+from typing import Literal, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from pneutrack._types import Array, BoolArray
+from pneutrack.metrics.records import (
+    ERROR_KEYS,
+    ChannelStats,
+    ChannelVibration,
+    CrossErrors,
+    ErrorKey,
+    ErrorStats,
+    Excursion,
+    InteractionMetrics,
+    RunInteraction,
+    RunMetrics,
+    Saturation,
+    StepMetrics,
+    Vibration,
+)
 from pneutrack.results import SimResult
 
 __all__ = [
     "SETTLING_BAND",
     "CHANNEL_KEYS",
     "StepLike",
+    "ErrorKey",
+    "ErrorStats",
+    "ChannelStats",
+    "StepMetrics",
+    "Vibration",
+    "ChannelVibration",
+    "Saturation",
+    "CrossErrors",
+    "RunInteraction",
+    "RunMetrics",
+    "Excursion",
+    "InteractionMetrics",
     "error_stats",
     "window_mask",
     "step_metrics",
@@ -72,20 +104,20 @@ __all__ = [
     "saturation_metrics",
     "run_metrics",
     "interaction_metrics",
+    "interaction_from_runs",
     "normalized_step_response",
+    "response_spread",
     "transient_spread",
 ]
-
-Array = NDArray[np.float64]
 
 SETTLING_BAND = 0.02
 """Settling band as a fraction of the step height (2 %)."""
 
-CHANNEL_KEYS = {"F": "e_f", "x": "e_x"}
+CHANNEL_KEYS: dict[str, ErrorKey] = {"F": "e_f", "x": "e_x"}
 """Error key of each reference channel."""
 
 _COLS = {"F": ("F_ref", "F"), "x": ("x_ref", "x")}
-_OTHER = {"F": "x", "x": "F"}
+_OTHER: dict[str, Literal["F", "x"]] = {"F": "x", "x": "F"}
 
 
 class StepLike(Protocol):
@@ -101,24 +133,24 @@ class StepLike(Protocol):
     def height(self) -> float: ...
 
 
-def error_stats(e: Array) -> dict[str, float | int | None]:
+def error_stats(e: Array) -> ErrorStats:
     """``mean``, ``std`` (ddof 0), ``rms``, ``max_abs`` and sample count ``n`` of ``e``.
 
     An empty ``e`` gives ``None`` for every statistic and ``n = 0``.
     """
     e = np.asarray(e, dtype=np.float64)
     if e.size == 0:
-        return {"mean": None, "std": None, "rms": None, "max_abs": None, "n": 0}
-    return {
-        "mean": float(np.mean(e)),
-        "std": float(np.std(e)),
-        "rms": float(np.sqrt(np.mean(e * e))),
-        "max_abs": float(np.max(np.abs(e))),
-        "n": int(e.size),
-    }
+        return ErrorStats(None, None, None, None, 0)
+    return ErrorStats(
+        mean=float(np.mean(e)),
+        std=float(np.std(e)),
+        rms=float(np.sqrt(np.mean(e * e))),
+        max_abs=float(np.max(np.abs(e))),
+        n=int(e.size),
+    )
 
 
-def window_mask(t: Array, windows: Iterable[tuple[float, float]]) -> NDArray[np.bool_]:
+def window_mask(t: Array, windows: Iterable[tuple[float, float]]) -> BoolArray:
     """Samples with ``t0 <= t < t1`` for any window (a half sample of slack at each end)."""
     t = np.asarray(t, dtype=np.float64)
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
@@ -128,13 +160,11 @@ def window_mask(t: Array, windows: Iterable[tuple[float, float]]) -> NDArray[np.
     return m
 
 
-def _errors(result: SimResult) -> dict[str, Array]:
+def _stats_both(result: SimResult, mask: BoolArray | None = None) -> ChannelStats:
     e_f, e_x = result.errors()
-    return {"e_f": e_f, "e_x": e_x}
-
-
-def _stats_both(err: Mapping[str, Array], mask: NDArray[np.bool_] | None = None) -> dict[str, Any]:
-    return {k: error_stats(v if mask is None else v[mask]) for k, v in err.items()}
+    if mask is not None:
+        e_f, e_x = e_f[mask], e_x[mask]
+    return ChannelStats(error_stats(e_f), error_stats(e_x))
 
 
 def _step_window(t_s: float, steps: Sequence[StepLike], channel: str, t_end: float) -> float:
@@ -144,7 +174,7 @@ def _step_window(t_s: float, steps: Sequence[StepLike], channel: str, t_end: flo
 
 def step_metrics(
     result: SimResult, steps: Sequence[StepLike], *, band: float = SETTLING_BAND
-) -> list[dict[str, Any]]:
+) -> tuple[StepMetrics, ...]:
     """Overshoot, settling and rise time of every step event (module docstring).
 
     Parameters
@@ -157,20 +187,21 @@ def step_metrics(
 
     Returns
     -------
-    list of dict
-        Per step: ``t``, ``channel``, ``height``, ``window`` [t_s, t_end], ``overshoot``,
-        ``overshoot_pct``, ``settling_time``, ``settled``, ``band``, ``rise_time``,
-        ``peak_error`` (max |e| in the window), ``simultaneous`` (another channel steps at
-        the same instant) and ``cross_max_abs`` (max |e| of the other channel over the
-        window, only when its reference is constant there and it has no step, else None).
+    tuple of StepMetrics
+        One per step in time order (then channel): overshoot, settling and rise time, the
+        peak error in the window, whether the other channel steps at the same instant and,
+        when its reference is constant over the window, its largest |e|.
     """
     t = result.t
     if t.size == 0:
-        return []
+        return ()
     Ts = float(t[1] - t[0]) if t.size > 1 else 0.0
     t_end = float(t[-1]) + Ts
-    out: list[dict[str, Any]] = []
+    out: list[StepMetrics] = []
     for s in sorted(steps, key=lambda s: (s.t, s.channel)):
+        if s.channel not in _COLS:
+            raise ValueError(f"step channel {s.channel!r}: allowed 'F', 'x'")
+        channel: Literal["F", "x"] = "F" if s.channel == "F" else "x"
         h = float(s.height)
         if h == 0.0 or s.t > t[-1]:
             continue
@@ -211,24 +242,24 @@ def step_metrics(
         if not other_steps and float(np.ptp(oref)) == 0.0:
             cross = float(np.max(np.abs(oref - result[oyc][idx])))
         out.append(
-            {
-                "t": float(s.t),
-                "channel": s.channel,
-                "height": h,
-                "window": [float(s.t), float(t1)],
-                "overshoot": over,
-                "overshoot_pct": 100.0 * over / abs(h),
-                "settling_time": settling,
-                "settled": settled,
-                "band": lim,
-                "band_pct": 100.0 * band,
-                "rise_time": rise,
-                "peak_error": float(np.max(np.abs(e))),
-                "simultaneous": simultaneous,
-                "cross_max_abs": cross,
-            }
+            StepMetrics(
+                t=float(s.t),
+                channel=channel,
+                height=h,
+                window=(float(s.t), float(t1)),
+                overshoot=over,
+                overshoot_pct=100.0 * over / abs(h),
+                settling_time=settling,
+                settled=settled,
+                band=lim,
+                band_pct=100.0 * band,
+                rise_time=rise,
+                peak_error=float(np.max(np.abs(e))),
+                simultaneous=simultaneous,
+                cross_max_abs=cross,
+            )
         )
-    return out
+    return tuple(out)
 
 
 def _zero_cross_freq(e: Array, duration: float) -> float:
@@ -240,51 +271,53 @@ def _zero_cross_freq(e: Array, duration: float) -> float:
     return crossings / 2.0 / duration
 
 
-def vibration_metrics(result: SimResult, windows: Sequence[tuple[float, float]]) -> dict[str, Any]:
+def vibration_metrics(
+    result: SimResult, windows: Sequence[tuple[float, float]]
+) -> ChannelVibration:
     """Peak-to-peak and zero-crossing frequency of the de-meaned error in steady windows.
 
     Returns
     -------
-    dict
-        ``{"e_f": {"p2p", "freq_hz", "window", "reference_constant"}, "e_x": {...}}``; the
-        window with the largest peak-to-peak per channel; ``None`` values when there is no
-        steady window. ``reference_constant`` says whether that channel's reference is
-        constant over the window: only then is the error a vibration about a steady state
-        rather than a tracking error.
+    ChannelVibration
+        Per channel, the window with the largest peak-to-peak; every field ``None`` when
+        there is no steady window. ``reference_constant`` says whether that channel's
+        reference is constant over the window: only then is the error a vibration about a
+        steady state rather than a tracking error.
     """
     t = result.t
-    err = _errors(result)
+    e_f, e_x = result.errors()
+    err = {"e_f": e_f, "e_x": e_x}
     refs = {"e_f": result["F_ref"], "e_x": result["x_ref"]}
-    out: dict[str, Any] = {}
-    for key, e in err.items():
-        best: dict[str, Any] = {
-            "p2p": None,
-            "freq_hz": None,
-            "window": None,
-            "reference_constant": None,
-        }
+    out: dict[ErrorKey, Vibration] = {}
+    for key in ERROR_KEYS:
+        e = err[key]
+        best = Vibration()
         for a, b in windows:
             m = window_mask(t, [(a, b)])
             if np.count_nonzero(m) < 3:
                 continue
             d = e[m] - np.mean(e[m])
             p2p = float(np.ptp(d))
-            if best["p2p"] is None or p2p > best["p2p"]:
-                best = {
-                    "p2p": p2p,
-                    "freq_hz": _zero_cross_freq(d, b - a),
-                    "window": [a, b],
-                    "reference_constant": bool(np.ptp(refs[key][m]) == 0.0),
-                }
+            if best.p2p is None or p2p > best.p2p:
+                best = Vibration(
+                    p2p=p2p,
+                    freq_hz=_zero_cross_freq(d, b - a),
+                    window=(a, b),
+                    reference_constant=bool(np.ptp(refs[key][m]) == 0.0),
+                )
         out[key] = best
-    return out
+    return ChannelVibration(out["e_f"], out["e_x"])
 
 
-def saturation_metrics(result: SimResult, u_max: float) -> dict[str, float]:
-    """Fraction of samples at the command limit, per valve: ``{"u_a": .., "u_b": ..}``."""
+def saturation_metrics(result: SimResult, u_max: float) -> Saturation:
+    """Fraction of samples at the command limit ``u_max`` [V], per valve."""
     lim = u_max * (1.0 - 1e-9)
     n = max(len(result), 1)
-    return {k: float(np.count_nonzero(np.abs(result[k]) >= lim)) / n for k in ("u_a", "u_b")}
+
+    def frac(k: str) -> float:
+        return float(np.count_nonzero(np.abs(result[k]) >= lim)) / n
+
+    return Saturation(frac("u_a"), frac("u_b"))
 
 
 def run_metrics(
@@ -296,48 +329,51 @@ def run_metrics(
     controller: str,
     plant: str,
     u_max: float,
-) -> dict[str, Any]:
-    """Every metric of one run (module docstring), as a JSON-ready dict in SI units.
+) -> RunMetrics:
+    """Every metric of one run (module docstring), SI units.
 
-    Shape::
+    Parameters
+    ----------
+    result : SimResult
+    steps : sequence of Step
+        The scenario's reference steps.
+    steady : sequence of (t0, t1)
+        Steady-state windows [s].
+    scenario, controller, plant : str
+        Recorded as they are.
+    u_max : float
+        Valve command limit [V].
 
-        {"scenario", "controller", "plant", "status", "samples", "duration",
-         "whole":  {"e_f": {"mean", "std", "rms", "max_abs", "n"}, "e_x": {...}},
-         "steady": {"e_f": {...}, "e_x": {...}}, "steady_windows": [[t0, t1], ...],
-         "steps": [{...}, ...], "vibration": {...}, "saturation": {"u_a", "u_b"},
-         "interaction": {"cross_max_abs": {"e_f", "e_x"}, "note"}}
+    Returns
+    -------
+    RunMetrics
+        ``status`` is ``result.meta['status']`` ('ok' when absent).
     """
     t = result.t
-    err = _errors(result)
     mask = window_mask(t, steady)
     st = step_metrics(result, steps)
-    cross: dict[str, float | None] = {"e_f": None, "e_x": None}
+    cross: dict[ErrorKey, float | None] = {"e_f": None, "e_x": None}
     for s in st:
-        if s["cross_max_abs"] is not None:
-            k = CHANNEL_KEYS[_OTHER[s["channel"]]]
+        if s.cross_max_abs is not None:
+            k = CHANNEL_KEYS[_OTHER[s.channel]]
             prev = cross[k]
-            cross[k] = s["cross_max_abs"] if prev is None else max(prev, s["cross_max_abs"])
+            cross[k] = s.cross_max_abs if prev is None else max(prev, s.cross_max_abs)
     Ts = float(t[1] - t[0]) if t.size > 1 else 0.0
-    return {
-        "scenario": scenario,
-        "controller": controller,
-        "plant": plant,
-        "status": str(result.meta.get("status", "ok")),
-        "samples": len(result),
-        "duration": float(t[-1] + Ts) if t.size else 0.0,
-        "whole": _stats_both(err),
-        "steady": _stats_both(err, mask),
-        "steady_windows": [[float(a), float(b)] for a, b in steady],
-        "steps": st,
-        "vibration": vibration_metrics(result, steady),
-        "saturation": saturation_metrics(result, u_max),
-        "interaction": {
-            "cross_max_abs": cross,
-            "note": "largest |e| of a channel whose reference is constant while the other "
-            "steps; None when every step changes both references at once (see the "
-            "single-channel interaction runs)",
-        },
-    }
+    return RunMetrics(
+        scenario=scenario,
+        controller=controller,
+        plant=plant,
+        status=str(result.meta.get("status", "ok")),
+        samples=len(result),
+        duration=float(t[-1] + Ts) if t.size else 0.0,
+        whole=_stats_both(result),
+        steady=_stats_both(result, mask),
+        steady_windows=tuple((float(a), float(b)) for a, b in steady),
+        steps=st,
+        vibration=vibration_metrics(result, steady),
+        saturation=saturation_metrics(result, u_max),
+        interaction=RunInteraction(CrossErrors(cross["e_f"], cross["e_x"])),
+    )
 
 
 def interaction_metrics(
@@ -346,7 +382,7 @@ def interaction_metrics(
     *,
     F_height: float,
     x_height: float,
-) -> dict[str, Any]:
+) -> InteractionMetrics:
     """Interaction from the two single-channel step runs (module docstring).
 
     Parameters
@@ -361,29 +397,48 @@ def interaction_metrics(
 
     Returns
     -------
-    dict
-        ``{"x_from_F": {"max_abs" [m], "relative", "per_unit" [m/N]},
-        "F_from_x": {"max_abs" [N], "relative", "per_unit" [N/m]}, "F_height", "x_height"}``
-        where ``relative = max_abs / |own step height|``.
+    InteractionMetrics
+        ``x_from_F.max_abs`` [m] and ``F_from_x.max_abs`` [N], each also relative to the
+        held channel's own step height and per unit of the step that caused it.
     """
     _, ex = F_only.errors()
     ef, _ = x_only.errors()
     mx = float(np.max(np.abs(ex))) if ex.size else float("nan")
     mf = float(np.max(np.abs(ef))) if ef.size else float("nan")
-    return {
-        "x_from_F": {
-            "max_abs": mx,
-            "relative": mx / abs(x_height),
-            "per_unit": mx / abs(F_height),
-        },
-        "F_from_x": {
-            "max_abs": mf,
-            "relative": mf / abs(F_height),
-            "per_unit": mf / abs(x_height),
-        },
-        "F_height": float(F_height),
-        "x_height": float(x_height),
-    }
+    return _interaction(mx, mf, F_height, x_height)
+
+
+def _interaction(mx: float, mf: float, F_height: float, x_height: float) -> InteractionMetrics:
+    return InteractionMetrics(
+        x_from_F=Excursion(mx, mx / abs(x_height), mx / abs(F_height)),
+        F_from_x=Excursion(mf, mf / abs(F_height), mf / abs(x_height)),
+        F_height=float(F_height),
+        x_height=float(x_height),
+    )
+
+
+def interaction_from_runs(F_only: RunMetrics, x_only: RunMetrics) -> InteractionMetrics:
+    """:func:`interaction_metrics` from the two runs' metrics instead of their logs.
+
+    The held channel's largest |e| is its whole-run ``max_abs``; the heights are the sums
+    of the runs' own step heights (force steps of ``F_only``, position steps of
+    ``x_only``), as the step metrics recorded them.
+
+    Raises
+    ------
+    ValueError
+        A run has no step on its channel.
+    """
+    hf = sum(s.height for s in F_only.steps if s.channel == "F")
+    hx = sum(s.height for s in x_only.steps if s.channel == "x")
+    if hf == 0.0 or hx == 0.0:
+        raise ValueError(
+            f"interaction runs {F_only.key} and {x_only.key} need a force and a position step"
+        )
+    mx, mf = F_only.whole.e_x.max_abs, x_only.whole.e_f.max_abs
+    return _interaction(
+        float("nan") if mx is None else mx, float("nan") if mf is None else mf, hf, hx
+    )
 
 
 def normalized_step_response(result: SimResult, step: StepLike, horizon: float) -> Array:
@@ -407,12 +462,21 @@ def transient_spread(
     Every step of ``channel`` in every run is compared with every other over the common
     part of the first ``horizon`` seconds. ``None`` with fewer than two steps.
     """
-    resp = [
-        normalized_step_response(r, s, horizon)
-        for r, steps in runs
-        for s in steps
-        if s.channel == channel and s.height != 0.0
-    ]
+    return response_spread(
+        [
+            normalized_step_response(r, s, horizon)
+            for r, steps in runs
+            for s in steps
+            if s.channel == channel and s.height != 0.0
+        ]
+    )
+
+
+def response_spread(resp: Sequence[Array]) -> float | None:
+    """Largest difference between any two normalized responses over their common length.
+
+    ``None`` with fewer than two responses (see :func:`transient_spread`).
+    """
     if len(resp) < 2:
         return None
     worst = 0.0
