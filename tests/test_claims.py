@@ -20,9 +20,14 @@ independent of the chamber volumes, hence exact for the nonlinear paper plant.
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from pneutrack._types import CHANNELS
 from pneutrack.design import design
 from pneutrack.discrete import build_controller
 from pneutrack.loops import linear_summary
@@ -35,12 +40,22 @@ from pneutrack.metrics import (
 from pneutrack.params import Rig
 from pneutrack.plant import Plant
 from pneutrack.report.claims import evaluate_claims, pooled_stats
-from pneutrack.reproduce import interaction_scenarios
+from pneutrack.report.summary import (
+    Claim,
+    InteractionRecord,
+    Invariance,
+    LinearLoop,
+    ReproduceSummary,
+    RigFigures,
+    RunRecord,
+)
+from pneutrack.reproduce import interaction_scenarios, plan
 from pneutrack.results import SimResult
-from pneutrack.scenarios import Step, load_scenario
+from pneutrack.scenarios import SCENARIOS, Scenario, Step, load_scenario
 from pneutrack.sim import simulate
 
 DISTINCT = ("fig7a", "fig7b", "fig9a", "fig9b", "fig10a", "fig10b")  # fig8x = fig7x references
+DATA = Path(__file__).parent / "data"
 
 
 def run(plant: Plant, rig: Rig, controller: str, scenario: str) -> tuple[SimResult, RunMetrics]:
@@ -214,20 +229,114 @@ def test_pooled_stats_equals_concatenation() -> None:
 
     rng = np.random.default_rng(3)
     a, b = rng.normal(1.0, 2.0, 500), rng.normal(-0.5, 1.0, 300)
-    got = pooled_stats([error_stats(a).to_dict(), error_stats(b).to_dict()])
+    got = pooled_stats([error_stats(a), error_stats(b)])
     ref = error_stats(np.concatenate([a, b]))
     np.testing.assert_allclose(
-        [got["mean"], got["std"], got["rms"]],
-        [ref.mean, ref.std, ref.rms],
+        [got.mean, got.std, got.rms, got.max_abs],
+        [ref.mean, ref.std, ref.rms, ref.max_abs],
         rtol=1e-12,
         atol=0,
     )
+    assert got.n == ref.n
 
 
-def test_claims_without_runs_are_not_assessed() -> None:
-    summary = {
-        "runs": [], "interaction": {}, "transient_invariance": {}, "linear": {}, "u_max": 5.0,
-        "lsb": {"x": 7.3e-5, "F": 0.49}, "friction": {"F_c": 30.0, "F_s": 50.0, "B": 223.0},
-    }  # fmt: skip
-    claims = evaluate_claims(summary)
-    assert claims and all(c["verdict"] == "not assessed" for c in claims)
+def test_claims_without_runs_are_not_assessed(rig: Rig) -> None:
+    claims = evaluate_claims(ReproduceSummary(runs=(), rig=RigFigures.of(rig)))
+    assert claims and all(c.verdict == "not assessed" for c in claims)
+    # What each needs is named from the builtin scenarios' [paper] metadata.
+    by = {c.id: c for c in claims}
+    assert by["fig8-stats"].measure == "fig8a, fig8b"
+    assert by["p-large-errors"].measure == "fig7a/b with P and fig8a/b with proposed"
+    assert [c.id for c in claims if c.id.startswith("smaller-")] == [
+        "smaller-steps", "smaller-step/sine", "smaller-sine/sine",
+    ]  # fmt: skip
+
+
+def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
+    """The summary JSON as the code before the typed records wrote it (tests/data: reproduce
+    of commit a8de49d, fig7a and fig8a with p and proposed, 1.5 s, interaction and diagnostic
+    runs) loads into a ReproduceSummary that writes the same JSON back, and judging it again
+    gives the stored claims, text for text."""
+    data = json.loads((DATA / "summary-a8de49d.json").read_text(encoding="utf-8"))
+    scenarios = {
+        s.scenario.name: s.scenario for s in plan(Rig(), scenarios=["fig7a", "fig8a"], duration=1.5)
+    }
+    summary = ReproduceSummary.from_dict(data, scenarios.__getitem__)
+    assert summary.to_dict() == data
+    assert evaluate_claims(summary) == summary.claims
+
+
+# ------------------------------------------------------------ synthetic summaries
+
+_LIN = LinearLoop(20.1, 57.8, 1e-21, 1e-13, 0.02, 400.0, 80.0, 0.01)
+
+
+def _synthetic(sc: Scenario, controller: str, rig: Rig, hunt: float) -> RunRecord:
+    """A run that tracks the references with a steady hunt of ``hunt`` m amplitude at 3 Hz
+    on x and 1 N on F (no simulation: claims read only metrics)."""
+    refs = sc.references(rig)
+    t = np.arange(len(refs)) * rig.timing.Ts
+    data = np.zeros((len(refs), len(CHANNELS)))
+    col = CHANNELS.index
+    data[:, col("t")] = t
+    data[:, col("F_ref")], data[:, col("x_ref")] = refs[:, 0], refs[:, 1]
+    data[:, col("F")] = refs[:, 0] - np.sin(2 * np.pi * 5.0 * t)
+    data[:, col("x")] = refs[:, 1] - hunt * np.sin(2 * np.pi * 3.0 * t)
+    m = run_metrics(
+        SimResult(data, {"status": "ok"}), steps=sc.steps, steady=sc.steady, scenario=sc.name,
+        controller=controller, plant="rig", u_max=rig.valve.u_max,
+    )  # fmt: skip
+    return RunRecord(m, sc)
+
+
+def _summary(rig: Rig, scenarios: dict[str, Scenario] | None = None) -> ReproduceSummary:
+    """Every builtin with p and proposed; fig8b/proposed hunts with a distinctive 7.77 mm
+    peak-to-peak; interaction figures that make the proposed-interaction claim disagree."""
+    sc = scenarios or {n: load_scenario(n) for n in SCENARIOS}
+    runs = tuple(
+        _synthetic(sc[n], c, rig, 3.885e-3 if (n, c) == ("fig8b", "proposed") else 1e-3)
+        for n in SCENARIOS
+        for c in ("p", "proposed")
+    )
+    inter = {
+        c: InteractionRecord(
+            interaction_metrics(r, r, F_height=500.0, x_height=0.05),
+            (("fig7a-F-only", c), ("fig7a-x-only", c)),
+        )
+        for c, r in (("p", _raw(rig, 0.02)), ("proposed", _raw(rig, 0.004)))
+    }
+    return ReproduceSummary(
+        runs=runs,
+        rig=RigFigures.of(rig),
+        interaction=inter,
+        transient_invariance={"proposed": Invariance(("fig8a", "fig8b"), 1.0, 0.3, 0.6)},
+        linear={"p": _LIN, "proposed": _LIN},
+    )
+
+
+def _raw(rig: Rig, err: float) -> SimResult:
+    """A log whose x error is ``err`` m and F error ``err * 1e4`` N throughout."""
+    data = np.zeros((100, len(CHANNELS)))
+    data[:, CHANNELS.index("x")] = -err
+    data[:, CHANNELS.index("F")] = -1e4 * err
+    return SimResult(data)
+
+
+def _text(c: Claim) -> str:
+    return " ".join([c.measure, c.explanation, *(v for _, v in c.values)])
+
+
+def test_step_heights_in_the_prose_are_the_scenarios_own(rig: Rig) -> None:
+    """The invariance explanation quotes the step heights of the compared scenarios (±500 N /
+    ±0.05 m for fig8a/b) and the commands they ask for: with ±250 N / ±0.02 m steps it
+    says so, and the unsaturated commands scale with them."""
+    base = {n: load_scenario(n) for n in SCENARIOS}
+    c = {c.id: c for c in evaluate_claims(_summary(rig, base))}["proposed-transient-invariant"]
+    assert "the ±500 N / ±0.05 m steps ask for 10 V and 20 V unsaturated" in c.explanation
+    small = dict(base)
+    for n, sign in (("fig8a", 1.0), ("fig8b", -1.0)):
+        small[n] = replace(
+            base[n], steps=(Step(0.5, "F", sign * 250.0), Step(0.5, "x", sign * 0.02))
+        )
+    c = {c.id: c for c in evaluate_claims(_summary(rig, small))}["proposed-transient-invariant"]
+    assert "the ±250 N / ±0.02 m steps ask for 5 V and 8 V unsaturated" in c.explanation

@@ -5,13 +5,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+import pneutrack.reproduce.rebuilding
 import pneutrack.sim
 from pneutrack import cli
 from pneutrack.commands import report as report_cmd
@@ -19,6 +22,7 @@ from pneutrack.commands import reproduce as reproduce_cmd
 from pneutrack.errors import ParameterError, ScenarioError
 from pneutrack.reproduce import plan, rebuild, reproduce
 from pneutrack.results import read_json
+from pneutrack.scenarios import PaperInfo, load_scenario
 
 RUN_FILES = (
     "rig.toml",
@@ -102,23 +106,89 @@ def test_rebuild_does_not_simulate(
         raise AssertionError("rebuild must not simulate")
 
     monkeypatch.setattr(pneutrack.sim, "simulate", boom)
+    reads: list[Path] = []
+    read_log = pneutrack.reproduce.rebuilding.read_log_csv
+
+    def counting(path: Any, **kw: Any) -> Any:
+        reads.append(Path(path))
+        return read_log(path, **kw)
+
+    monkeypatch.setattr(pneutrack.reproduce.rebuilding, "read_log_csv", counting)
     (out / "report.html").unlink()
     (out / "fig8a" / "overlay.png").unlink()
-    after = rebuild(out, jobs=1, recompute=True)
+    after = rebuild(out, jobs=1, recompute=True).to_dict()
     assert (out / "report.html").is_file() and (out / "fig8a" / "overlay.png").is_file()
+    # Each log is read once: metrics, run figure, overlay and step responses from one read.
+    assert len(reads) == len(set(reads)) == len(after["runs"])  # type: ignore[arg-type]
     # Metrics recomputed from log.csv (written with %.17g) equal those computed in the run.
     b = {(m["scenario"], m["controller"]): m for m in before["runs"]}
-    for m in after["runs"]:
-        ref = b[(m["scenario"], m["controller"])]
+    for m in after["runs"]:  # type: ignore[union-attr]
+        ref = b[(m["scenario"], m["controller"])]  # type: ignore[index]
         for part in ("whole", "steady"):
             for key in ("e_f", "e_x"):
                 for stat in ("mean", "std", "rms", "max_abs"):
-                    got, want = m[part][key][stat], ref[part][key][stat]
+                    got, want = m[part][key][stat], ref[part][key][stat]  # type: ignore[index]
                     if want is None:  # no steady window in these 1.5 s runs
                         assert got is None
                     else:
                         assert got == pytest.approx(want, rel=1e-12, abs=1e-15)
-    assert [c["verdict"] for c in after["claims"]] == [c["verdict"] for c in before["claims"]]
+    assert after["claims"] == before["claims"]
+
+
+def test_rebuild_without_recompute_gives_the_same_summary(
+    small: tuple[Path, list[tuple[int, int, str]]], tmp_path: Path
+) -> None:
+    """From each run's metrics.json and scenario.toml (RunRecord.from_dict), the rebuilt
+    summary is the one the run wrote, number for number."""
+    out, _ = small
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    before = read_json(copy / "metrics.json")
+    assert rebuild(copy, jobs=1, figures=False).to_dict() == before
+    assert read_json(copy / "metrics.json") == before
+
+
+def test_rebuild_of_a_tree_written_before_scenario_metadata(
+    small: tuple[Path, list[tuple[int, int, str]]], tmp_path: Path
+) -> None:
+    """Trees of earlier versions have scenario.toml files without [paper] compare_with and
+    without derived_from (paper_figure and paper_controllers at the top level): rebuilt,
+    they give the same claims."""
+    out, _ = small
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    before = read_json(old / "metrics.json")
+    for f in old.glob("*/*/scenario.toml"):
+        sc = load_scenario(f)
+        text = replace(sc, paper=PaperInfo(), derived_from="").to_toml()
+        if sc.paper.figure:
+            ctrls = ", ".join(f'"{c}"' for c in sc.paper.controllers)
+            text = f'paper_figure = "{sc.paper.figure}"\npaper_controllers = [{ctrls}]\n' + text
+        f.write_text(text, encoding="utf-8")
+    after = rebuild(old, jobs=1, figures=False, recompute=True).to_dict()
+    assert after["claims"] == before["claims"]
+
+
+def test_reproduce_reads_nothing_back_from_disk(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The runs' metrics, logs and step responses stay in memory: the summary, the
+    interaction, the transient invariance and the overlays read no file back."""
+
+    def boom(*a: Any, **k: Any) -> None:
+        raise AssertionError(f"read back from disk: {a}")
+
+    for name, mod in list(sys.modules.items()):
+        for fn in ("read_log_csv", "read_json"):
+            if name.startswith("pneutrack") and hasattr(mod, fn):
+                monkeypatch.setattr(mod, fn, boom)
+    summary = reproduce(
+        tmp_path, scenarios=["fig7a", "fig8a"], controllers=["p", "proposed"], duration=1.0,
+        jobs=1,
+    )  # fmt: skip
+    assert set(summary.interaction) == {"p", "proposed"}
+    assert set(summary.transient_invariance) == {"p", "proposed"}
+    assert (tmp_path / "fig7a" / "overlay.png").is_file()
 
 
 def _parse(mod: Any, argv: list[str]) -> argparse.Namespace:

@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     summary = rebuild(args.dir, jobs=jobs, figures=args.figures, recompute=args.recompute)
     print(text_summary(summary))
     print(
-        f"\nrebuilt {len(summary['runs'])} runs in {time.perf_counter() - t0:.1f} s -> "
+        f"\nrebuilt {len(summary.runs)} runs in {time.perf_counter() - t0:.1f} s -> "
         f"{args.dir}/report.html",
         file=sys.stderr,
     )

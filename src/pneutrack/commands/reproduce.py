@@ -69,12 +69,14 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
 
     def progress(done: int, total: int, o: RunOutcome) -> None:
-        m = o.metrics
-        w = m["whole"]
-        status = "" if m["status"] == "ok" else f"  [{m['status']}]"
+        m = o.record.metrics
+        w = m.whole
+        status = "" if m.ok else f"  [{m.status}]"
+        rms_x = "n/a" if w.e_x.rms is None else f"{1e3 * w.e_x.rms:7.3f}"
+        rms_f = "n/a" if w.e_f.rms is None else f"{w.e_f.rms:7.2f}"
         print(
             f"[{done:{len(str(total))}d}/{total}] {o.spec.key:<34s} {o.seconds:5.2f} s  "
-            f"RMS e_x {1e3 * w['e_x']['rms']:7.3f} mm  e_f {w['e_f']['rms']:7.2f} N{status}",
+            f"RMS e_x {rms_x} mm  e_f {rms_f} N{status}",
             file=sys.stderr,
             flush=True,
         )
@@ -101,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     print(text_summary(summary))
     print(
-        f"\n{len(summary['runs'])} runs in {wall:.1f} s -> {args.out}/report.html, "
+        f"\n{len(summary.runs)} runs in {wall:.1f} s -> {args.out}/report.html, "
         f"{args.out}/summary.md, {args.out}/metrics.json",
         file=sys.stderr,
     )

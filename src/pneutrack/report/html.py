@@ -14,15 +14,17 @@ import base64
 import html
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from pneutrack.report.markdown import (
     HEADER,
     INTERACTION_HEADER,
+    INVARIANCE_HEADER,
     VERDICT_MARK,
     interaction_rows,
+    invariance_rows,
     metrics_rows,
 )
+from pneutrack.report.summary import Claim, ReproduceSummary, RunRecord
 from pneutrack.results import atomic_write_text
 
 __all__ = ["render_html", "write_html"]
@@ -72,7 +74,7 @@ _SCRIPT = """
 _CSP = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'"
 
 
-def _e(s: Any) -> str:
+def _e(s: object) -> str:
     return html.escape(str(s), quote=True)
 
 
@@ -92,28 +94,28 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return f'<div class="scroll">{table}</div>'
 
 
-def _claims(claims: Sequence[dict[str, Any]]) -> str:
+def _claims(claims: Sequence[Claim]) -> str:
     out = []
     for c in claims:
-        cls = c["verdict"].replace(" ", "-")
-        vals = "".join(f"<li>{_e(k)}: {_e(v)}</li>" for k, v in c["values"])
-        expl = f"<p><b>Why:</b> {_e(c['explanation'])}</p>" if c["explanation"] else ""
+        cls = c.verdict.replace(" ", "-")
+        vals = "".join(f"<li>{_e(k)}: {_e(v)}</li>" for k, v in c.values)
+        expl = f"<p><b>Why:</b> {_e(c.explanation)}</p>" if c.explanation else ""
         out.append(
-            f'<div class="claim {cls}" id="claim-{_e(c["id"])}"><p><span class="verdict">'
-            f"{_e(VERDICT_MARK.get(c['verdict'], c['verdict']))}</span> — {_e(c['claim'])}</p>"
-            f'<p class="muted">Measured as: {_e(c["measure"])}.</p><ul>{vals}</ul>{expl}</div>'
+            f'<div class="claim {cls}" id="claim-{_e(c.id)}"><p><span class="verdict">'
+            f"{_e(VERDICT_MARK[c.verdict])}</span> — {_e(c.claim)}</p>"
+            f'<p class="muted">Measured as: {_e(c.measure)}.</p><ul>{vals}</ul>{expl}</div>'
         )
     return "\n".join(out)
 
 
-def render_html(summary: dict[str, Any], out: str | Path) -> str:
+def render_html(summary: ReproduceSummary, out: str | Path) -> str:
     """The report as one HTML string; figures are read from the tree under ``out``."""
     out = Path(out)
-    runs = summary["runs"]
-    plant = runs[0]["plant"] if runs else "?"
+    runs = summary.runs
+    plant = summary.plant
     counts: dict[str, int] = {}
-    for c in summary["claims"]:
-        counts[c["verdict"]] = counts.get(c["verdict"], 0) + 1
+    for c in summary.claims:
+        counts[c.verdict] = counts.get(c.verdict, 0) + 1
     tally = ", ".join(f"{n} {v}" for v, n in counts.items())
     parts = [
         "<!DOCTYPE html>",
@@ -131,11 +133,11 @@ def render_html(summary: dict[str, Any], out: str | Path) -> str:
         '<p class="muted">Each verdict is computed from the metrics below with the thresholds '
         "documented in <code>pneutrack.report.claims</code>; where the simulation disagrees, "
         "the explanation is assembled from further measurements.</p>",
-        _claims(summary["claims"]),
+        _claims(summary.claims),
         '<h2 id="metrics">Metrics per scenario and controller</h2>',
         _table(HEADER, metrics_rows(summary)),
     ]
-    if summary["interaction"]:
+    if summary.interaction:
         parts += [
             '<h2 id="interaction">Interaction</h2>',
             '<p class="muted">The paper\'s steps change both references at once; the '
@@ -143,42 +145,29 @@ def render_html(summary: dict[str, Any], out: str | Path) -> str:
             "the largest error of the channel whose reference is held.</p>",
             _table(INTERACTION_HEADER, interaction_rows(summary)),
         ]
-    inv = summary["transient_invariance"]
-    if inv:
+    if summary.transient_invariance:
         parts += [
             '<h2 id="invariance">Transient invariance</h2>',
-            _table(
-                ("controller", "compared", "force [% of step]", "position [% of step]"),
-                [
-                    [
-                        c, ", ".join(d["scenarios"]),
-                        "–" if d["F"] is None else f"{100 * d['F']:.2f}",
-                        "–" if d["x"] is None else f"{100 * d['x']:.2f}",
-                    ]
-                    for c, d in inv.items()
-                ],
-            ),
-        ]  # fmt: skip
+            _table(INVARIANCE_HEADER, invariance_rows(summary)),
+        ]
     parts.append('<h2 id="figures">Scenarios</h2>')
-    seen: list[dict[str, Any]] = []
-    for m in runs:
-        if m["scenario"] not in [s["scenario"] for s in seen]:
-            seen.append(m)
-    for m in seen:
-        name = m["scenario"]
-        fig = m.get("paper_figure") or m.get("group", "")
+    seen: dict[str, RunRecord] = {}
+    for r in runs:
+        seen.setdefault(r.name, r)
+    for name, first in seen.items():
+        fig = first.scenario.paper.figure or first.group
         parts.append(f'<h3 id="sc-{_e(name)}">{_e(name)} <span class="muted">{_e(fig)}</span></h3>')
         parts.append(
             _img(out / name / "overlay.png", f"{name}: every controller",
                  "References solid, responses dashed; bottom row: errors in the steady-state "
                  "windows.")
         )  # fmt: skip
-        per = [r for r in runs if r["scenario"] == name]
+        per = [r for r in runs if r.name == name]
         inner = "".join(
             _img(
-                out / name / r["controller"] / "figure.png",
-                f"{name} {r['controller']}",
-                f"{name} — {r['controller']}",
+                out / name / r.controller / "figure.png",
+                f"{name} {r.controller}",
+                f"{name} — {r.controller}",
             )
             for r in per
         )
@@ -199,6 +188,6 @@ def render_html(summary: dict[str, Any], out: str | Path) -> str:
     return "\n".join(parts) + "\n"
 
 
-def write_html(path: str | Path, summary: dict[str, Any], out: str | Path) -> Path:
+def write_html(path: str | Path, summary: ReproduceSummary, out: str | Path) -> Path:
     """Write :func:`render_html` atomically."""
     return atomic_write_text(path, render_html(summary, out))

@@ -1,17 +1,21 @@
 """Markdown summary and plain-text tables of a reproduction (mm and N at the edges).
 
-Reads the summary dict of :func:`pneutrack.reproduce.summarize`; no plotting.
+Reads the :class:`~pneutrack.report.summary.ReproduceSummary` of
+:func:`pneutrack.reproduce.summarize`; no plotting.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Literal
 
+from pneutrack.metrics import StepMetrics
+from pneutrack.report.summary import ReproduceSummary
 from pneutrack.results import atomic_write_text
 
 __all__ = [
+    "format_text_table",
     "metrics_rows",
     "text_table",
     "text_summary",
@@ -38,43 +42,48 @@ def _f(v: float | None, scale: float = 1.0, digits: int = 3) -> str:
     return "–" if v is None else f"{scale * v:.{digits}f}"
 
 
-def _step_pair(steps: Sequence[dict[str, Any]], key: str, scale: float, digits: int) -> str:
+def _step_pair(
+    steps: Sequence[StepMetrics],
+    key: Literal["overshoot_pct", "settling_time"],
+    scale: float,
+    digits: int,
+) -> str:
     out = []
     for ch in ("F", "x"):
-        vals = [s[key] for s in steps if s["channel"] == ch]
+        vals: list[float | None] = [getattr(s, key) for s in steps if s.channel == ch]
         if not vals:
             out.append("–")
         elif any(v is None for v in vals):
             out.append("n.s." if key == "settling_time" else "–")
         else:
-            out.append(f"{scale * max(vals):.{digits}f}")
+            out.append(f"{scale * max(v for v in vals if v is not None):.{digits}f}")
     return " / ".join(out)
 
 
-def metrics_rows(summary: dict[str, Any], groups: Sequence[str] = ("paper",)) -> list[list[str]]:
+def metrics_rows(summary: ReproduceSummary, groups: Sequence[str] = ("paper",)) -> list[list[str]]:
     """One row per run of the given groups, columns :data:`HEADER` (mm and N)."""
     rows = []
-    for m in summary["runs"]:
-        if m.get("group", "paper") not in groups:
+    for r in summary.runs:
+        if r.group not in groups:
             continue
-        w, s = m["whole"], m["steady"]
-        sat = m["saturation"]
-        name = m["scenario"] + ("" if m.get("status", "ok") == "ok" else " (diverged)")
+        m = r.metrics
+        w, s, sat = m.whole, m.steady, m.saturation
+        name = m.scenario + ("" if m.ok else " (diverged)")
         rows.append(
             [
                 name,
-                m["controller"],
-                _f(w["e_x"]["rms"], 1e3),
-                _f(w["e_x"]["max_abs"], 1e3, 2),
-                _f(w["e_f"]["rms"], 1.0, 2),
-                _f(w["e_f"]["max_abs"], 1.0, 1),
-                _f(s["e_x"]["mean"], 1e3),
-                _f(s["e_x"]["std"], 1e3),
-                _f(s["e_f"]["mean"], 1.0, 3),
-                _f(s["e_f"]["std"], 1.0, 3),
-                _step_pair(m["steps"], "overshoot_pct", 1.0, 0),
-                _step_pair(m["steps"], "settling_time", 1.0, 3),
-                f"{100 * sat['u_a']:.1f} / {100 * sat['u_b']:.1f}",
+                m.controller,
+                _f(w.e_x.rms, 1e3),
+                _f(w.e_x.max_abs, 1e3, 2),
+                _f(w.e_f.rms, 1.0, 2),
+                _f(w.e_f.max_abs, 1.0, 1),
+                _f(s.e_x.mean, 1e3),
+                _f(s.e_x.std, 1e3),
+                _f(s.e_f.mean, 1.0, 3),
+                _f(s.e_f.std, 1.0, 3),
+                _step_pair(m.steps, "overshoot_pct", 1.0, 0),
+                _step_pair(m.steps, "settling_time", 1.0, 3),
+                f"{100 * sat.u_a:.1f} / {100 * sat.u_b:.1f}",
             ]
         )
     return rows
@@ -94,17 +103,14 @@ def format_text_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> s
     return "\n".join(lines)
 
 
-def text_table(summary: dict[str, Any], groups: Sequence[str] = ("paper",)) -> str:
+def text_table(summary: ReproduceSummary, groups: Sequence[str] = ("paper",)) -> str:
     """Fixed-width text table of :func:`metrics_rows` for a terminal."""
     return format_text_table(HEADER, metrics_rows(summary, groups))
 
 
-def text_summary(summary: dict[str, Any]) -> str:
+def text_summary(summary: ReproduceSummary) -> str:
     """What ``reproduce`` and ``report`` print: the metrics table, then one line per claim."""
-    claims = [
-        f"{VERDICT_MARK.get(c['verdict'], c['verdict']):<16s} {c['claim']}"
-        for c in summary["claims"]
-    ]
+    claims = [f"{VERDICT_MARK[c.verdict]:<16s} {c.claim}" for c in summary.claims]
     return "\n".join([text_table(summary), "", *claims])
 
 
@@ -114,19 +120,32 @@ def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(out)
 
 
-def interaction_rows(summary: dict[str, Any]) -> list[list[str]]:
+def interaction_rows(summary: ReproduceSummary) -> list[list[str]]:
+    """One row per controller of the interaction runs, columns :data:`INTERACTION_HEADER`."""
     rows = []
-    for c, i in summary["interaction"].items():
+    for c, rec in summary.interaction.items():
+        i = rec.metrics
         rows.append(
             [
                 c,
-                f"{1e3 * i['x_from_F']['max_abs']:.3f}",
-                f"{100 * i['x_from_F']['relative']:.2f}",
-                f"{i['F_from_x']['max_abs']:.2f}",
-                f"{100 * i['F_from_x']['relative']:.2f}",
+                f"{1e3 * i.x_from_F.max_abs:.3f}",
+                f"{100 * i.x_from_F.relative:.2f}",
+                f"{i.F_from_x.max_abs:.2f}",
+                f"{100 * i.F_from_x.relative:.2f}",
             ]
         )
     return rows
+
+
+INVARIANCE_HEADER = ("controller", "compared", "force [% of step]", "position [% of step]")
+
+
+def invariance_rows(summary: ReproduceSummary) -> list[list[str]]:
+    """One row per controller of the transient invariance, in % of the step."""
+    return [
+        [c, ", ".join(d.scenarios), _f(d.F, 100, 2), _f(d.x, 100, 2)]
+        for c, d in summary.transient_invariance.items()
+    ]
 
 
 INTERACTION_HEADER = (
@@ -135,10 +154,10 @@ INTERACTION_HEADER = (
 )  # fmt: skip
 
 
-def markdown(summary: dict[str, Any]) -> str:
+def markdown(summary: ReproduceSummary) -> str:
     """The Markdown summary (tables, claims with verdicts, figure list)."""
-    runs = summary["runs"]
-    plant = runs[0]["plant"] if runs else "?"
+    runs = summary.runs
+    plant = summary.plant
     lines = [
         "# pneutrack reproduction of the paper's Section 5 (Figs. 7–10)",
         "",
@@ -151,22 +170,21 @@ def markdown(summary: dict[str, Any]) -> str:
         _md_table(HEADER, metrics_rows(summary)),
         "",
     ]
-    if summary["interaction"]:
+    if summary.interaction:
         lines += [
             "## Interaction (single-channel step runs derived from fig7a)",
             "",
             _md_table(INTERACTION_HEADER, interaction_rows(summary)),
             "",
         ]
-    if summary["transient_invariance"]:
-        lines += ["## Transient invariance", "", _md_table(
-            ("controller", "compared", "force [% of step]", "position [% of step]"),
-            [
-                [c, ", ".join(d["scenarios"]), _f(d["F"], 100, 2), _f(d["x"], 100, 2)]
-                for c, d in summary["transient_invariance"].items()
-            ],
-        ), ""]  # fmt: skip
-    diag = [m for m in runs if m.get("group") != "paper"]
+    if summary.transient_invariance:
+        lines += [
+            "## Transient invariance",
+            "",
+            _md_table(INVARIANCE_HEADER, invariance_rows(summary)),
+            "",
+        ]
+    diag = [r for r in runs if r.group != "paper"]
     if diag:
         lines += [
             "## Interaction and diagnostic runs",
@@ -175,22 +193,22 @@ def markdown(summary: dict[str, Any]) -> str:
             "",
         ]
     lines += ["## The paper's claims", ""]
-    for c in summary["claims"]:
-        lines.append(f"### {VERDICT_MARK.get(c['verdict'], c['verdict'])}: {c['claim']}")
+    for c in summary.claims:
+        lines.append(f"### {VERDICT_MARK[c.verdict]}: {c.claim}")
         lines.append("")
-        lines.append(f"*Measured as:* {c['measure']}.")
+        lines.append(f"*Measured as:* {c.measure}.")
         lines.append("")
-        for label, val in c["values"]:
+        for label, val in c.values:
             lines.append(f"- {label}: {val}")
-        if c["explanation"]:
-            lines += ["", f"*Why:* {c['explanation']}"]
+        if c.explanation:
+            lines += ["", f"*Why:* {c.explanation}"]
         lines.append("")
     lines += ["## Figures", ""]
-    seen = []
-    for m in runs:
-        if m["scenario"] not in seen:
-            seen.append(m["scenario"])
-            lines.append(f"- [{m['scenario']} overlay]({m['scenario']}/overlay.png)")
+    seen: list[str] = []
+    for r in runs:
+        if r.name not in seen:
+            seen.append(r.name)
+            lines.append(f"- [{r.name} overlay]({r.name}/overlay.png)")
     lines += [
         "- [controllers' frequency responses](figures/controllers.png)",
         "- [closed loops with H(s): decoupling](figures/decoupling.png)",
@@ -201,6 +219,6 @@ def markdown(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_markdown(path: str | Path, summary: dict[str, Any]) -> Path:
+def write_markdown(path: str | Path, summary: ReproduceSummary) -> Path:
     """Write :func:`markdown` atomically."""
     return atomic_write_text(path, markdown(summary))

@@ -1,0 +1,221 @@
+"""The evidence the claims read: runs by (scenario, controller), formatting, explanation prose.
+
+:class:`RunIndex` is the summary's runs with the scenario :class:`~pneutrack.report.summary.
+Catalogue`. The explanation
+functions assemble, from further metrics, why the simulation disagrees with a claim: the
+linear loop's overshoot and the unsaturated commands (NOTES traps 4 and 5), saturation,
+the steady-state limit cycle against friction, and the diagnostic runs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import Protocol
+
+from pneutrack.metrics import ErrorStats, RunMetrics
+from pneutrack.report.summary import Catalogue, ReproduceSummary, RunRecord
+
+__all__ = [
+    "Fmt",
+    "mm",
+    "newton",
+    "pct",
+    "heights_text",
+    "pooled_stats",
+    "RunIndex",
+    "saturation_text",
+    "transient_explanation",
+    "vibration_explanation",
+]
+
+
+class Fmt(Protocol):
+    """A formatter of a value in SI to mm or N text (:func:`mm`, :func:`newton`)."""
+
+    def __call__(self, v: float | None, digits: int = ...) -> str: ...
+
+
+def mm(v: float | None, digits: int = 3) -> str:
+    """Metres as a millimetre string."""
+    return "n/a" if v is None else f"{1e3 * v:.{digits}f} mm"
+
+
+def newton(v: float | None, digits: int = 2) -> str:
+    """Newtons as a string."""
+    return "n/a" if v is None else f"{v:.{digits}f} N"
+
+
+def pct(v: float | None, digits: int = 1) -> str:
+    """A percentage as a string."""
+    return "n/a" if v is None else f"{v:.{digits}f} %"
+
+
+def heights_text(heights: Iterable[float], unit: str) -> str:
+    """Step heights as prose: "±500 N" for +500 and -500, else "+500, -250 N"."""
+    hs = list(heights)
+    mags = {abs(h) for h in hs}
+    if len(mags) == 1:
+        sign = {h > 0 for h in hs}
+        pre = "±" if len(sign) == 2 else ("+" if True in sign else "-")
+        return f"{pre}{mags.pop():g} {unit}"
+    return ", ".join(f"{h:+g}" for h in hs) + f" {unit}"
+
+
+def pooled_stats(stats: Iterable[ErrorStats]) -> ErrorStats:
+    """Mean, std, RMS and max |e| over the union of samples of several :class:`ErrorStats`."""
+    n = 0
+    s1 = 0.0
+    s2 = 0.0
+    peak: float | None = None
+    for st in stats:
+        if st.n == 0 or st.mean is None or st.rms is None:
+            continue
+        n += st.n
+        s1 += st.n * st.mean
+        s2 += st.n * st.rms**2
+        if st.max_abs is not None:
+            peak = st.max_abs if peak is None else max(peak, st.max_abs)
+    if n == 0:
+        return ErrorStats(None, None, None, None, 0)
+    mean = s1 / n
+    return ErrorStats(mean, math.sqrt(max(s2 / n - mean * mean, 0.0)), math.sqrt(s2 / n), peak, n)
+
+
+class RunIndex:
+    """The summary's runs by (scenario, controller), and the scenarios' metadata."""
+
+    def __init__(self, summary: ReproduceSummary) -> None:
+        self.s = summary
+        self.by = {(r.name, r.controller): r for r in summary.runs}
+        self.cat = Catalogue.of(summary.runs)
+
+    def get(self, scenario: str, controller: str) -> RunRecord | None:
+        """The run if it is present (as claims._Runs.get did: whatever its status)."""
+        return self.by.get((scenario, controller))
+
+    def have(self, pairs: Iterable[tuple[str, str]]) -> bool:
+        """Every run is present (whatever its status)."""
+        return all(p in self.by for p in pairs)
+
+    def names(self, figure: tuple[str, str]) -> list[str]:
+        """Names of the scenarios of ``(figure, controller)``, in the paper's order."""
+        return [s.name for s in self.cat.figure(*figure)]
+
+    def diagnostic(
+        self, names: Sequence[str], *, anti_windup: bool = False, viscous_only: bool = False
+    ) -> RunRecord | None:
+        """The proposed controller's diagnostic run with this variant (any status),
+        preferring one derived from a scenario of ``names``."""
+        found = [
+            r
+            for r in self.s.runs
+            if r.group == "diagnostic"
+            and r.controller == "proposed"
+            and r.variant.anti_windup == anti_windup
+            and r.variant.viscous_only == viscous_only
+        ]
+        preferred = [r for r in found if r.scenario.derived_from in names]
+        return next(iter(preferred or found), None)
+
+    def base(self, key: tuple[str, str]) -> str:
+        """The scenario a derived run was built from ('the base scenario' if unknown)."""
+        r = self.by.get(key)
+        if r is None or not r.scenario.derived_from:
+            return "the base scenario"
+        return r.scenario.derived_from
+
+
+def saturation_text(runs: Sequence[RunRecord], u_max: float) -> str:
+    """How often each run's valves sat at the ``u_max`` [V] limit."""
+    parts = []
+    for r in runs:
+        sat = r.metrics.saturation
+        parts.append(
+            f"{r.name}/{r.controller}: u_a {100 * sat.u_a:.1f} %, "
+            f"u_b {100 * sat.u_b:.1f} % of samples"
+        )
+    return f"valves at the ±{u_max:g} V limit ({'; '.join(parts)})"
+
+
+def _overshoots(m: RunMetrics) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for s in m.steps:
+        out[s.channel] = max(out.get(s.channel, 0.0), s.overshoot_pct)
+    return out
+
+
+def transient_explanation(R: RunIndex, names: Sequence[str]) -> str:
+    """Why the proposed controller's step transients are large: trap 4 and trap 5, measured."""
+    s = R.s
+    lin = s.linear.get("proposed")
+    runs = [r for n in names if (r := R.get(n, "proposed")) is not None]
+    if lin is None or not runs:
+        return ""
+    obs = [_overshoots(r.metrics) for r in runs]
+    obs_F = max((o.get("F", 0.0) for o in obs), default=0.0)
+    obs_x = max((o.get("x", 0.0) for o in obs), default=0.0)
+
+    def height(ch: str) -> float:
+        return max(
+            (abs(st.height) for r in runs for st in r.metrics.steps if st.channel == ch),
+            default=0.0,
+        )
+
+    hF, hx = height("F"), height("x")
+    text = (
+        f"H_YR is type 3 (Eq. 30): the step error has zero integral, so the linear loop with "
+        f"H(s) overshoots by {lin.overshoot_F_pct:.0f} % (force) and "
+        f"{lin.overshoot_x_pct:.0f} % (position) by design (NOTES trap 4); observed "
+        f"{obs_F:.0f} % and {obs_x:.0f} %. "
+    )
+    if hF or hx:
+        text += (
+            f"Unsaturated, these steps would ask for {lin.u_a_per_N * hF:.1f} V on u_a and "
+            f"{lin.u_b_per_m * hx:.1f} V on u_b; {saturation_text(runs, s.rig.u_max)}, "
+            f"and the controller's integrators wind up (NOTES trap 5). "
+        )
+    aw = R.diagnostic(names, anti_windup=True)
+    if aw is not None:
+        o = _overshoots(aw.metrics)
+        w = aw.metrics.whole
+        text += (
+            f"Diagnostic {aw.scenario.derived_from} with anti-windup (not the paper's "
+            f"controller): overshoot {o.get('F', 0.0):.0f} % (force) and {o.get('x', 0.0):.0f} % "
+            f"(position), whole-run RMS e_x {mm(w.e_x.rms)}, e_f {newton(w.e_f.rms)}."
+        )
+    return text
+
+
+def vibration_explanation(R: RunIndex, names: Sequence[str]) -> str:
+    """Why the proposed controller's steady errors are large: the limit cycle against
+    friction, measured on ``names``, and the viscous-friction diagnostic."""
+    s = R.s
+    parts = []
+    for n in names:
+        r = R.get(n, "proposed")
+        if r is None:
+            continue
+        v = r.metrics.vibration.e_x
+        if v.p2p is None or v.freq_hz is None:
+            continue
+        if not v.reference_constant:
+            continue  # a tracking error, not a vibration about a steady state
+        parts.append(f"{n}: {mm(v.p2p, 2)} peak-to-peak at {v.freq_hz:.1f} Hz")
+    text = ""
+    if parts:
+        text = (
+            "The proposed controller's position error hunts in a limit cycle near steady state ("
+            + "; ".join(parts)
+            + f"): its integrators against the rig's Coulomb friction ({s.rig.F_c:g} N) "
+            f"and stiction (breakaway {s.rig.F_s:g} N) make the pistons stick and slip. "
+        )
+    vis = R.diagnostic(names, viscous_only=True)
+    if vis is not None and vis.metrics.steady.e_x.std is not None:
+        m = vis.metrics
+        text += (
+            f"Diagnostic {vis.scenario.derived_from} with viscous friction only: steady std e_x "
+            f"{mm(m.steady.e_x.std)}, e_f {newton(m.steady.e_f.std)}, "
+            f"vibration {mm(m.vibration.e_x.p2p, 3)} peak-to-peak."
+        )
+    return text

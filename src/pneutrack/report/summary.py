@@ -1,0 +1,508 @@
+"""The reproduction's summary as frozen records: what claims, Markdown and HTML read.
+
+:class:`ReproduceSummary` is what :func:`pneutrack.reproduce.summarize` builds and what
+``OUT/metrics.json`` holds (:meth:`ReproduceSummary.to_dict`)::
+
+    {"runs": [RunRecord, ...], "interaction": {controller: InteractionRecord},
+     "transient_invariance": {controller: Invariance}, "linear": {controller: LinearLoop},
+     "u_max", "lsb": {"x", "F"}, "friction": {"F_c", "F_s", "B"}, "claims": [Claim, ...]}
+
+A :class:`RunRecord` is one run's :class:`~pneutrack.metrics.RunMetrics` with the scenario it
+ran (its ``[paper]`` metadata is what the claims select runs by) and how the reproduction
+made it (group, variant); its ``to_dict`` is the run directory's ``metrics.json``. The JSON
+carries the scenario's name, figure and controllers only, so :meth:`RunRecord.from_dict`
+takes the scenario (from the run directory's ``scenario.toml``) beside the JSON.
+
+:class:`Catalogue` is the set of scenarios the claims know: those of the runs, then the
+builtin ones (so a claim whose runs are missing can say which it needs).
+
+References
+----------
+Paper, Section 5, Figs. 7-10.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+from pneutrack._types import CONTROLLERS
+from pneutrack.errors import ParameterError
+from pneutrack.metrics import InteractionMetrics, RunMetrics
+from pneutrack.metrics.codec import JSON, Record, as_object, decode, to_json
+from pneutrack.params import Rig
+from pneutrack.scenarios import SCENARIOS, Scenario, load_scenario
+
+__all__ = [
+    "Verdict",
+    "VERDICTS",
+    "Group",
+    "Variant",
+    "RunRecord",
+    "InteractionRecord",
+    "Invariance",
+    "LinearLoop",
+    "RigFigures",
+    "Claim",
+    "ReproduceSummary",
+    "Catalogue",
+    "scenario_order",
+    "controller_order",
+    "names_text",
+]
+
+Verdict = Literal["agrees", "partly", "disagrees", "not assessed"]
+VERDICTS: tuple[Verdict, ...] = ("agrees", "partly", "disagrees", "not assessed")
+
+Group = Literal["paper", "interaction", "diagnostic"]
+"""How a reproduction made a run: a paper scenario, an interaction half, a diagnostic."""
+
+
+def scenario_order(name: str) -> tuple[int, str]:
+    """Builtins in the paper's order, then derived and user scenarios by name."""
+    return (SCENARIOS.index(name), "") if name in SCENARIOS else (len(SCENARIOS), name)
+
+
+def controller_order(name: str) -> int:
+    """Controllers in the order of :data:`pneutrack._types.CONTROLLERS`, others last."""
+    return CONTROLLERS.index(name) if name in CONTROLLERS else len(CONTROLLERS)
+
+
+@dataclass(frozen=True)
+class Variant(Record):
+    """Diagnostic changes of a run (not the paper's set-up).
+
+    Attributes
+    ----------
+    viscous_only : bool
+        The plant's friction is viscous only (no Coulomb friction, no stiction).
+    anti_windup : bool
+        The controller has anti-windup (not the paper's controller).
+    """
+
+    viscous_only: bool = False
+    anti_windup: bool = False
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One run of a reproduction: its metrics, its scenario, how it was made.
+
+    Attributes
+    ----------
+    metrics : RunMetrics
+    scenario : Scenario
+        The scenario as run (``metrics.scenario`` is its name).
+    group : {'paper', 'interaction', 'diagnostic'}
+    variant : Variant
+    """
+
+    metrics: RunMetrics
+    scenario: Scenario
+    group: Group = "paper"
+    variant: Variant = Variant()
+
+    def __post_init__(self) -> None:
+        if self.metrics.scenario != self.scenario.name:
+            raise ParameterError(
+                f"run {self.metrics.key}: metrics of scenario {self.metrics.scenario!r} "
+                f"with scenario {self.scenario.name!r}"
+            )
+
+    @property
+    def name(self) -> str:
+        """The scenario's name."""
+        return self.scenario.name
+
+    @property
+    def controller(self) -> str:
+        return self.metrics.controller
+
+    @property
+    def key(self) -> str:
+        """``<scenario>/<controller>``, the run's directory in the output tree."""
+        return self.metrics.key
+
+    @property
+    def ok(self) -> bool:
+        """The run went to its end (``status == 'ok'``)."""
+        return self.metrics.ok
+
+    @property
+    def status(self) -> str:
+        return self.metrics.status
+
+    @property
+    def title(self) -> str:
+        """``name (figure)``, or the name when the scenario reproduces no figure."""
+        fig = self.scenario.paper.figure
+        return f"{self.name} ({fig})" if fig else self.name
+
+    def to_dict(self) -> dict[str, JSON]:
+        """The run's ``metrics.json``: the metrics, then group, variant, figure, controllers."""
+        return {
+            **self.metrics.to_dict(),
+            "group": self.group,
+            "variant": self.variant.to_dict(),
+            "paper_figure": self.scenario.paper.figure,
+            "paper_controllers": list(self.scenario.paper.controllers),
+        }
+
+    @classmethod
+    def from_dict(cls, data: object, scenario: Scenario, where: str = "") -> RunRecord:
+        """The record from a run's ``metrics.json`` and the scenario it ran.
+
+        Raises
+        ------
+        ParameterError
+            A key is missing or mistyped, or the JSON is of another scenario.
+        """
+        where = where or f"run {scenario.name}"
+        obj = as_object(data, where)
+        group = obj.get("group", "paper")
+        if group not in ("paper", "interaction", "diagnostic"):
+            raise ParameterError(
+                f"{where}.group = {group!r}: allowed 'paper', 'interaction', 'diagnostic'"
+            )
+        return cls(
+            RunMetrics.from_dict(obj, where),
+            scenario,
+            group,
+            Variant.from_dict(obj.get("variant", {}), f"{where}.variant"),
+        )
+
+
+@dataclass(frozen=True)
+class InteractionRecord:
+    """Interaction of one controller and the two single-channel runs it was measured on.
+
+    Attributes
+    ----------
+    metrics : InteractionMetrics
+    runs : ((str, str), (str, str))
+        ``(scenario, controller)`` of the force-only and the position-only run.
+    """
+
+    metrics: InteractionMetrics
+    runs: tuple[tuple[str, str], tuple[str, str]]
+
+    def to_dict(self) -> dict[str, JSON]:
+        """The metrics, then ``runs`` as ``"<scenario>/<controller>"`` keys."""
+        return {**self.metrics.to_dict(), "runs": [f"{s}/{c}" for s, c in self.runs]}
+
+    @classmethod
+    def from_dict(cls, data: object, where: str = "interaction") -> InteractionRecord:
+        obj = as_object(data, where)
+        runs = obj.get("runs")
+        if not (isinstance(runs, list) and len(runs) == 2 and all(
+            isinstance(r, str) and "/" in r for r in runs
+        )):  # fmt: skip
+            raise ParameterError(
+                f"{where}.runs = {runs!r}: expected two '<scenario>/<controller>' keys"
+            )
+        f, x = (tuple(r.rsplit("/", 1)) for r in runs)
+        return cls(InteractionMetrics.from_dict(obj, where), ((f[0], f[1]), (x[0], x[1])))
+
+
+@dataclass(frozen=True)
+class Invariance(Record):
+    """Transient invariance of one controller (:func:`pneutrack.metrics.response_spread`).
+
+    Attributes
+    ----------
+    scenarios : tuple of str
+        The step scenarios compared.
+    horizon : float
+        Seconds of each step response compared [s].
+    F, x : float or None
+        Largest difference of the normalized force / position responses [fraction of the
+        step]; None with fewer than two steps.
+    """
+
+    scenarios: tuple[str, ...]
+    horizon: float
+    F: float | None
+    x: float | None
+
+
+@dataclass(frozen=True)
+class LinearLoop(Record):
+    """Step-response figures of the linear loop with H(s) (Eq. 11), SI.
+
+    The fields of :class:`pneutrack.loops.LinearSummary` (which the report may not import),
+    built from its ``to_dict``.
+
+    Attributes
+    ----------
+    overshoot_F_pct, overshoot_x_pct : float
+        Unit-step overshoot of each channel [%].
+    x_per_F, F_per_x : float
+        Largest cross response per unit step [m/N], [N/m].
+    u_a_per_N, u_b_per_m : float
+        Largest unsaturated command per unit step on the own channel [V/N], [V/m].
+    u_a_per_m, u_b_per_N : float
+        The same for the other channel's step [V/m], [V/N].
+    """
+
+    overshoot_F_pct: float
+    overshoot_x_pct: float
+    x_per_F: float
+    F_per_x: float
+    u_a_per_N: float
+    u_b_per_m: float
+    u_a_per_m: float
+    u_b_per_N: float
+
+
+@dataclass(frozen=True)
+class RigFigures:
+    """The rig's figures the claims quote (valve limit, A/D counts, friction), SI.
+
+    Attributes
+    ----------
+    u_max : float
+        Valve command limit [V].
+    lsb_x, lsb_F : float
+        One A/D count of the position [m] and force [N] sensors.
+    F_c, F_s, B : float
+        Coulomb friction [N], breakaway (stiction) force [N], viscous coefficient [N s/m].
+    """
+
+    u_max: float
+    lsb_x: float
+    lsb_F: float
+    F_c: float
+    F_s: float
+    B: float
+
+    @classmethod
+    def of(cls, rig: Rig) -> RigFigures:
+        return cls(
+            u_max=rig.valve.u_max,
+            lsb_x=rig.sensors.lsb("x"),
+            lsb_F=rig.sensors.lsb("F"),
+            F_c=rig.paper.F_c,
+            F_s=rig.friction.F_s,
+            B=rig.paper.B,
+        )
+
+    def to_dict(self) -> dict[str, JSON]:
+        """``{"u_max", "lsb": {"x", "F"}, "friction": {"F_c", "F_s", "B"}}``."""
+        return {
+            "u_max": self.u_max,
+            "lsb": {"x": self.lsb_x, "F": self.lsb_F},
+            "friction": {"F_c": self.F_c, "F_s": self.F_s, "B": self.B},
+        }
+
+    @classmethod
+    def from_dict(cls, data: object, where: str = "summary") -> RigFigures:
+        """From the summary's ``u_max``, ``lsb`` and ``friction`` keys."""
+        s = decode(_RigShape, data, where)
+        return cls(s.u_max, s.lsb.x, s.lsb.F, s.friction.F_c, s.friction.F_s, s.friction.B)
+
+
+@dataclass(frozen=True)
+class _Lsb(Record):
+    x: float
+    F: float
+
+
+@dataclass(frozen=True)
+class _Friction(Record):
+    F_c: float
+    F_s: float
+    B: float
+
+
+@dataclass(frozen=True)
+class _RigShape(Record):
+    u_max: float
+    lsb: _Lsb
+    friction: _Friction
+
+
+@dataclass(frozen=True)
+class Claim(Record):
+    """One of the paper's claims judged from the metrics (:mod:`pneutrack.report.claims`).
+
+    Attributes
+    ----------
+    id : str
+        Stable identifier, e.g. 'fig8-std-e_x'.
+    figure : str
+        The paper's figure(s) the claim is about.
+    claim : str
+        The paper's statement.
+    measure : str
+        How it is measured here.
+    paper : str
+        The paper's number, when it gives one.
+    values : tuple of (label, text)
+        The values that decide the verdict, formatted (mm and N).
+    verdict : Verdict
+    explanation : str
+        Where the simulation disagrees, why, from further metrics.
+    """
+
+    id: str
+    figure: str
+    claim: str
+    measure: str
+    paper: str
+    values: tuple[tuple[str, str], ...]
+    verdict: Verdict
+    explanation: str
+
+
+@dataclass(frozen=True)
+class ReproduceSummary:
+    """Everything the report shows (module docstring).
+
+    Attributes
+    ----------
+    runs : tuple of RunRecord
+        In the paper's scenario order, then controller order.
+    rig : RigFigures
+    interaction : mapping controller -> InteractionRecord
+    transient_invariance : mapping controller -> Invariance
+    linear : mapping controller -> LinearLoop
+    claims : tuple of Claim
+        Empty until :func:`pneutrack.report.claims.evaluate_claims` has judged the rest.
+    """
+
+    runs: tuple[RunRecord, ...]
+    rig: RigFigures
+    interaction: Mapping[str, InteractionRecord] = field(default_factory=dict)
+    transient_invariance: Mapping[str, Invariance] = field(default_factory=dict)
+    linear: Mapping[str, LinearLoop] = field(default_factory=dict)
+    claims: tuple[Claim, ...] = ()
+
+    @property
+    def plant(self) -> str:
+        """The plant of the first run ('?' without runs)."""
+        return self.runs[0].metrics.plant if self.runs else "?"
+
+    def to_dict(self) -> dict[str, JSON]:
+        """``OUT/metrics.json`` (module docstring)."""
+        return {
+            "runs": [r.to_dict() for r in self.runs],
+            "interaction": {c: i.to_dict() for c, i in self.interaction.items()},
+            "transient_invariance": {c: v.to_dict() for c, v in self.transient_invariance.items()},
+            "linear": {c: v.to_dict() for c, v in self.linear.items()},
+            **self.rig.to_dict(),
+            "claims": to_json(self.claims),
+        }
+
+    @classmethod
+    def from_dict(
+        cls, data: object, scenario: Callable[[str], Scenario], where: str = "summary"
+    ) -> ReproduceSummary:
+        """The summary from ``OUT/metrics.json``; ``scenario(name)`` gives each run's scenario.
+
+        Raises
+        ------
+        ParameterError
+            A key is missing or mistyped.
+        """
+        obj = as_object(data, where)
+
+        def table(key: str) -> Mapping[str, JSON]:
+            return as_object(obj.get(key, {}), f"{where}.{key}")
+
+        runs = obj.get("runs", [])
+        if not isinstance(runs, list):
+            raise ParameterError(f"{where}.runs: expected a list")
+        records = []
+        for i, r in enumerate(runs):
+            name = as_object(r, f"{where}.runs[{i}]").get("scenario")
+            if not isinstance(name, str):
+                raise ParameterError(f"{where}.runs[{i}].scenario = {name!r}: expected a name")
+            records.append(RunRecord.from_dict(r, scenario(name), f"{where}.runs[{i}]"))
+        claims = obj.get("claims", [])
+        if not isinstance(claims, list):
+            raise ParameterError(f"{where}.claims: expected a list")
+        w = where
+        return cls(
+            runs=tuple(records),
+            interaction={
+                c: InteractionRecord.from_dict(v, f"{w}.interaction.{c}")
+                for c, v in table("interaction").items()
+            },
+            transient_invariance={
+                c: Invariance.from_dict(v, f"{w}.transient_invariance.{c}")
+                for c, v in table("transient_invariance").items()
+            },
+            linear={
+                c: LinearLoop.from_dict(v, f"{w}.linear.{c}") for c, v in table("linear").items()
+            },
+            rig=RigFigures.from_dict(obj, where),
+            claims=tuple(Claim.from_dict(c, f"{w}.claims[{i}]") for i, c in enumerate(claims)),
+        )
+
+
+@functools.cache
+def _builtins() -> tuple[Scenario, ...]:
+    return tuple(load_scenario(n) for n in SCENARIOS)
+
+
+@dataclass(frozen=True)
+class Catalogue:
+    """The scenarios the claims know, in the paper's order (module docstring).
+
+    Attributes
+    ----------
+    scenarios : tuple of Scenario
+        One per name: the runs' own, then the builtins that no run has.
+    """
+
+    scenarios: tuple[Scenario, ...]
+
+    @classmethod
+    def of(cls, runs: Iterable[RunRecord], builtins: bool = True) -> Catalogue:
+        """The scenarios of ``runs``, then (with ``builtins``) the builtins not among them."""
+        by: dict[str, Scenario] = {}
+        for r in runs:
+            by.setdefault(r.name, r.scenario)
+        for sc in _builtins() if builtins else ():
+            by.setdefault(sc.name, sc)
+        return cls(tuple(sorted(by.values(), key=lambda s: scenario_order(s.name))))
+
+    def get(self, name: str) -> Scenario | None:
+        return next((s for s in self.scenarios if s.name == name), None)
+
+    def figure(self, group: str, controller: str | None = None) -> tuple[Scenario, ...]:
+        """The scenarios reproducing figure ``group`` ("Fig. 7"), optionally only those on
+        which the paper shows ``controller``."""
+        return tuple(
+            s
+            for s in self.scenarios
+            if s.paper.figure_group == group
+            and (controller is None or controller in s.paper.controllers)
+        )
+
+    def figures(self, controller: str) -> tuple[str, ...]:
+        """The figures (without panel) on which the paper shows ``controller``, in order."""
+        out: list[str] = []
+        for s in self.scenarios:
+            g = s.paper.figure_group
+            if g and controller in s.paper.controllers and g not in out:
+                out.append(g)
+        return tuple(out)
+
+    def step_figure(self, controller: str) -> str | None:
+        """The figure of step scenarios that shows ``controller``; for a controller the paper
+        shows on no step scenario, the first figure of step scenarios."""
+        steps = [s for s in self.scenarios if s.paper.figure_group and s.reference_kind == "steps"]
+        shown = [s.paper.figure_group for s in steps if controller in s.paper.controllers]
+        if shown:
+            return shown[0]
+        return steps[0].paper.figure_group if steps else None
+
+
+def names_text(names: Sequence[str]) -> str:
+    """ "fig7a/b" for names that differ in their last letter only, else "a, b"."""
+    if len(names) > 1 and len({len(n) for n in names}) == 1 and len({n[:-1] for n in names}) == 1:
+        return names[0] + "/" + "/".join(n[-1] for n in names[1:])
+    return ", ".join(names)

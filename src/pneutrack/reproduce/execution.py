@@ -1,0 +1,334 @@
+"""Running a reproduction: the worker that simulates one run, the figure workers, the pool.
+
+:func:`execute` simulates one :class:`~pneutrack.reproduce.planning.RunSpec` in a worker
+process, writes its run directory and returns a :class:`RunOutcome` holding what the rest
+of the reproduction needs in memory: the run's record (metrics and scenario), its log and
+its normalized step responses. The overlay figures are drawn from those logs and the
+summary from those records, so nothing is read back from disk.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, TypeVar
+
+import numpy as np
+
+from pneutrack.errors import ParameterError, SimulationDiverged
+from pneutrack.metrics import run_metrics
+from pneutrack.params import Rig
+from pneutrack.report.summary import ReproduceSummary, RunRecord, controller_order
+from pneutrack.reproduce.planning import RunSpec, plan
+from pneutrack.reproduce.summary import StepResponses, linear_loops, step_responses, summarize
+from pneutrack.results import SimResult, save_run, write_json
+
+if TYPE_CHECKING:
+    from pneutrack.discrete import StateSpaceController
+    from pneutrack.plant import Plant
+
+__all__ = [
+    "DEFAULT_OUT",
+    "Progress",
+    "RunOutcome",
+    "record_of",
+    "execute",
+    "reproduce",
+    "default_jobs",
+]
+
+DEFAULT_OUT = "pneutrack-out"
+"""Default output directory of ``pneutrack reproduce`` (relative to the working directory)."""
+
+R = TypeVar("R")
+
+_PLANTS: dict[tuple[object, ...], Plant] = {}
+_CONTROLLERS: dict[tuple[object, ...], StateSpaceController] = {}
+"""Per-process plants and controllers: building them (calibration, equilibrium, design
+checks) costs more than simulating a run. Controllers are reset by every simulation."""
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a worker returns.
+
+    Attributes
+    ----------
+    spec : RunSpec
+    record : RunRecord
+        The run's metrics and scenario (its ``metrics.json`` is ``record.to_dict()``).
+    path : str
+        The run directory.
+    seconds : float
+        Wall time of the worker [s].
+    result : SimResult
+        The log, for the overlay figure.
+    responses : StepResponses
+        Normalized step responses, for the transient invariance.
+    """
+
+    spec: RunSpec
+    record: RunRecord
+    path: str
+    seconds: float
+    result: SimResult
+    responses: StepResponses
+
+
+Progress = Callable[[int, int, RunOutcome], None]
+
+
+def record_of(result: SimResult, spec: RunSpec, rig: Rig) -> RunRecord:
+    """The run's :class:`RunRecord`: :func:`pneutrack.metrics.run_metrics` and the spec."""
+    m = run_metrics(
+        result,
+        steps=spec.scenario.steps,
+        steady=spec.scenario.steady,
+        scenario=spec.scenario.name,
+        controller=spec.controller,
+        plant=spec.plant,
+        u_max=rig.valve.u_max,
+    )
+    return RunRecord(m, spec.scenario, spec.group, spec.variant)
+
+
+def execute(
+    spec: RunSpec, rig: Rig, out: str, command: Sequence[str] | None, figures: bool = True
+) -> RunOutcome:
+    """Simulate one run and write its directory (worker entry point, picklable arguments).
+
+    A diverged run keeps its partial log; its metrics carry the divergence as ``status``.
+    """
+    from pneutrack.discrete import build_controller
+    from pneutrack.plant import make_plant
+    from pneutrack.sim import simulate
+
+    t0 = time.perf_counter()
+    pkey = (rig, spec.plant, spec.viscous_only)
+    plant = _PLANTS.get(pkey)
+    if plant is None:
+        plant = make_plant(rig, spec.plant)
+        if spec.viscous_only:
+            plant = plant.with_viscous_friction_only()
+        _PLANTS[pkey] = plant
+    ckey = (rig, spec.controller, spec.anti_windup)
+    ctrl = _CONTROLLERS.get(ckey)
+    if ctrl is None:
+        ctrl = build_controller(rig, spec.controller, anti_windup=spec.anti_windup)
+        _CONTROLLERS[ckey] = ctrl
+    refs = spec.scenario.references(rig)
+    try:
+        result = simulate(plant, ctrl, refs, seed=spec.seed)
+        status = "ok"
+    except SimulationDiverged as exc:
+        result = exc.partial
+        status = f"diverged: {exc}"
+    result.meta["status"] = status
+    d = Path(out) / spec.scenario.name / spec.controller
+    record = record_of(result, spec, rig)
+    save_run(
+        d,
+        result,
+        rig=rig,
+        seed=spec.seed,
+        command=command,
+        controller=ctrl.to_dict(),
+        scenario_toml=spec.scenario.to_toml(),
+        extra={
+            "scenario": spec.scenario.name,
+            "group": spec.group,
+            "viscous_only": spec.viscous_only,
+            "paper_figure": spec.scenario.paper.figure,
+        },
+    )
+    write_json(d / "metrics.json", record.to_dict())
+    if figures:
+        run_figure(result, record, d)
+    responses = step_responses(result, record.metrics.steps)
+    return RunOutcome(spec, record, str(d), time.perf_counter() - t0, result, responses)
+
+
+def run_figure(result: SimResult, record: RunRecord, d: Path) -> None:
+    """The run's figure, ``d/figure.png|svg``."""
+    from pneutrack.report import figures as fg
+
+    fig = fg.run_figure(
+        result,
+        title=record.title,
+        controller=record.controller,
+        steady=record.metrics.steady_windows,
+    )
+    fg.save(fig, d / "figure")
+
+
+def overlay(
+    out: str,
+    scenario: str,
+    title: str,
+    results: Mapping[str, SimResult],
+    steady: Sequence[tuple[float, float]],
+) -> str:
+    """Worker: the per-scenario overlay figure of every controller's log."""
+    from pneutrack.report import figures as fg
+
+    base = Path(out) / scenario
+    fg.save(fg.overlay_figure(results, title=title, steady=steady), base / "overlay")
+    return str(base / "overlay.png")
+
+
+def design_figures(out: str, rig: Rig, controllers: Sequence[str]) -> str:
+    """Worker: controllers' and closed loops' frequency responses with H(s)."""
+    from pneutrack.design import design
+    from pneutrack.loops import frequency_response
+    from pneutrack.lti import eval_diag
+    from pneutrack.report import figures as fg
+
+    w = np.logspace(-1, 3, 300)
+    d = design(rig)
+    frs = [frequency_response(d, c, w) for c in controllers]
+    s = np.asarray(1j * w, dtype=np.complex128)
+
+    def diag(m: np.ndarray) -> np.ndarray:
+        return np.diagonal(m, axis1=1, axis2=2)
+
+    fdir = Path(out) / "figures"
+    fg.save(fg.controller_figure(frs), fdir / "controllers")
+    fg.save(
+        fg.decoupling_figure(frs, H_YR=diag(eval_diag(d.H_YR, s)), Hm=diag(eval_diag(d.Hm, s))),
+        fdir / "decoupling",
+    )
+    return str(fdir)
+
+
+def pool(jobs: int) -> ProcessPoolExecutor | None:
+    """A process pool of ``jobs`` workers, or None to run in this process."""
+    return ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+
+
+def submit(pool: ProcessPoolExecutor | None, fn: Callable[..., R], *args: object) -> Future[R]:
+    """``fn(*args)`` in ``pool``, or here (the future then holds the result or the error)."""
+    if pool is not None:
+        return pool.submit(fn, *args)
+    f: Future[R] = Future()
+    try:
+        f.set_result(fn(*args))
+    except BaseException as exc:  # noqa: BLE001 - handed to the caller through the future
+        f.set_exception(exc)
+    return f
+
+
+def write_reports(out: Path, summary: ReproduceSummary) -> None:
+    """``OUT/metrics.json``, ``OUT/summary.md`` and ``OUT/report.html``."""
+    from pneutrack.report.html import write_html
+    from pneutrack.report.markdown import write_markdown
+
+    write_json(out / "metrics.json", summary.to_dict())
+    write_markdown(out / "summary.md", summary)
+    write_html(out / "report.html", summary, out)
+
+
+def reproduce(
+    out: str | Path = DEFAULT_OUT,
+    rig: Rig | None = None,
+    *,
+    plant: str = "rig",
+    seed: int = 0,
+    jobs: int = 2,
+    scenarios: Sequence[str] | None = None,
+    controllers: Sequence[str] | None = None,
+    duration: float | None = None,
+    extras: bool = True,
+    command: Sequence[str] | None = None,
+    progress: Progress | None = None,
+) -> ReproduceSummary:
+    """Run the reproduction and write the tree of :mod:`pneutrack.reproduce`.
+
+    Parameters
+    ----------
+    out : path
+        Output directory (created; existing run directories are overwritten).
+    rig : Rig, optional
+        Default Table 1 and the documented assumptions.
+    plant : {'rig', 'paper'}
+    seed : int
+        Sensor-noise seed, the same for every run.
+    jobs : int
+        Worker processes (1: run in this process).
+    scenarios, controllers, duration, extras
+        See :func:`~pneutrack.reproduce.planning.plan`.
+    command : sequence of str, optional
+        Command line recorded in every manifest.
+    progress : callable, optional
+        ``progress(done, total, outcome)`` after each finished run.
+
+    Returns
+    -------
+    ReproduceSummary
+        What ``OUT/metrics.json`` holds (:func:`~pneutrack.reproduce.summary.summarize`).
+    """
+    rig = rig if rig is not None else Rig()
+    if jobs < 1:
+        raise ParameterError(f"jobs = {jobs}: allowed >= 1")
+    specs = plan(
+        rig, scenarios=scenarios, controllers=controllers, plant=plant, seed=seed,
+        duration=duration, extras=extras,
+    )  # fmt: skip
+    outp = Path(out)
+    outp.mkdir(parents=True, exist_ok=True)
+    cmd = list(command) if command is not None else None
+    ex = pool(min(jobs, len(specs)))
+    outcomes: list[RunOutcome] = []
+    ctrls = sorted({s.controller for s in specs}, key=controller_order)
+    try:
+        # The design figures need no run: start them first so they overlap the runs.
+        side: list[Future[str]] = [submit(ex, design_figures, str(outp), rig, ctrls)]
+        lin_fut = submit(ex, linear_loops, rig, ctrls)
+        left: dict[str, int] = {}
+        for s in specs:
+            left[s.scenario.name] = left.get(s.scenario.name, 0) + 1
+        run_futs = {submit(ex, execute, s, rig, str(outp), cmd): s for s in specs}
+        pending = set(run_futs)
+        done_by: dict[str, list[RunOutcome]] = {}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in sorted(done, key=lambda f: specs.index(run_futs[f])):
+                o = f.result()
+                outcomes.append(o)
+                if progress is not None:
+                    progress(len(outcomes), len(specs), o)
+                name = o.spec.scenario.name
+                done_by.setdefault(name, []).append(o)
+                left[name] -= 1
+                if left[name] == 0:  # every controller of this scenario has run
+                    same = done_by.pop(name)
+                    same.sort(key=lambda g: controller_order(g.spec.controller))
+                    results = {g.spec.controller: g.result for g in same}
+                    side.append(
+                        submit(ex, overlay, str(outp), name, o.spec.title, results,
+                               o.spec.scenario.steady)
+                    )  # fmt: skip
+        for sf in side:
+            sf.result()
+        linear = lin_fut.result()
+    finally:
+        if ex is not None:
+            ex.shutdown(cancel_futures=True)
+    order = {s.key: i for i, s in enumerate(specs)}
+    outcomes.sort(key=lambda o: order[o.spec.key])
+    responses = {o.record.key: o.responses for o in outcomes}
+    summary = summarize([o.record for o in outcomes], rig, lambda r: responses[r.key], linear)
+    write_reports(outp, summary)
+    return summary
+
+
+def default_jobs() -> int:
+    """min(2, CPUs available to this process)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        n = os.cpu_count() or 1
+    return max(1, min(2, n))

@@ -1,0 +1,181 @@
+"""The runs of a reproduction: the paper's scenarios, the interaction halves, the diagnostics.
+
+:func:`plan` lists one :class:`RunSpec` per (scenario, controller). Besides the paper's
+scenarios it adds (group ``interaction``) the two single-channel halves of
+:data:`INTERACTION_BASE` — only the force steps, only the position steps
+(:func:`interaction_scenarios`) — and (group ``diagnostic``) two variants of
+:data:`DIAGNOSTIC_BASE` with the proposed controller that test the explanations the report
+gives: the rig with viscous friction only, and the controller with anti-windup (not the
+paper's controller; NOTES.md trap 5). Derived scenarios carry ``derived_from``, which is
+how the summary and the claims find them again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+from pneutrack._types import CONTROLLERS
+from pneutrack.errors import ParameterError, ScenarioError
+from pneutrack.params import Rig
+from pneutrack.report.summary import Group, Variant
+from pneutrack.scenarios import SCENARIOS, PaperInfo, Scenario, Step, load_scenario
+
+__all__ = [
+    "INTERACTION_BASE",
+    "DIAGNOSTIC_BASE",
+    "RunSpec",
+    "interaction_scenarios",
+    "diagnostic_scenario",
+    "plan",
+]
+
+INTERACTION_BASE = "fig7a"
+"""Step scenario whose single-channel halves measure the interaction."""
+
+DIAGNOSTIC_BASE = "fig8a"
+"""Step scenario of the diagnostic runs (proposed controller)."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One closed-loop run to execute.
+
+    Attributes
+    ----------
+    scenario : Scenario
+    controller : str
+    plant : str
+        'rig' or 'paper'.
+    seed : int
+    group : str
+        'paper' (the figures' scenarios), 'interaction' or 'diagnostic'.
+    viscous_only : bool
+        Plant friction B v only (diagnostic).
+    anti_windup : bool
+        Controller with anti-windup (diagnostic; not the paper's controller).
+    """
+
+    scenario: Scenario
+    controller: str
+    plant: str
+    seed: int
+    group: Group = "paper"
+    viscous_only: bool = False
+    anti_windup: bool = False
+
+    @property
+    def key(self) -> str:
+        """``<scenario>/<controller>``: the run's directory relative to the output."""
+        return f"{self.scenario.name}/{self.controller}"
+
+    @property
+    def variant(self) -> Variant:
+        return Variant(viscous_only=self.viscous_only, anti_windup=self.anti_windup)
+
+    @property
+    def title(self) -> str:
+        """``name (figure)``, or the name when the scenario reproduces no figure."""
+        fig = self.scenario.paper.figure
+        return f"{self.scenario.name} ({fig})" if fig else self.scenario.name
+
+
+def _derived(
+    base: Scenario, suffix: str, description: str, steps: tuple[Step, ...] | None = None
+) -> Scenario:
+    return replace(
+        base,
+        name=f"{base.name}-{suffix}",
+        description=description,
+        steps=base.steps if steps is None else steps,
+        paper=PaperInfo(),
+        derived_from=base.name,
+        source=f"derived:{base.name}",
+    )
+
+
+def interaction_scenarios(base: Scenario) -> tuple[Scenario, Scenario]:
+    """The force-only and position-only halves of a step scenario (module docstring).
+
+    Raises
+    ------
+    ScenarioError
+        ``base`` has sines, or lacks steps on either channel.
+    """
+    if base.sines:
+        raise ScenarioError(f"scenario {base.name!r}: interaction runs need a steps-only scenario")
+    halves = []
+    for ch, other in (("F", "x"), ("x", "F")):
+        steps = tuple(s for s in base.steps if s.channel == ch)
+        if not steps:
+            raise ScenarioError(f"scenario {base.name!r} has no {ch} step for an interaction run")
+        desc = f"{base.description}: only the {ch}_ref steps, {other}_ref held (interaction run)"
+        halves.append(_derived(base, f"{ch}-only", desc, steps=steps))
+    return halves[0], halves[1]
+
+
+def diagnostic_scenario(base: Scenario, suffix: str, what: str) -> Scenario:
+    """``base`` under another name for a diagnostic run (the references are the same)."""
+    return _derived(base, suffix, f"{base.description}; diagnostic: {what}")
+
+
+def plan(
+    rig: Rig,
+    *,
+    scenarios: Sequence[str] | None = None,
+    controllers: Sequence[str] | None = None,
+    plant: str = "rig",
+    seed: int = 0,
+    duration: float | None = None,
+    extras: bool = True,
+) -> list[RunSpec]:
+    """The runs of a reproduction.
+
+    Parameters
+    ----------
+    rig : Rig
+    scenarios : sequence of str, optional
+        Builtin names or TOML paths; default every builtin (:data:`~pneutrack.scenarios.SCENARIOS`).
+    controllers : sequence of str, optional
+        Default every controller of :data:`pneutrack._types.CONTROLLERS`.
+    plant : {'rig', 'paper'}
+    seed : int
+    duration : float, optional
+        Override every scenario's duration [s] (steady windows clipped; for quick runs).
+    extras : bool
+        Add the interaction runs (when :data:`INTERACTION_BASE` is in the set) and the
+        diagnostics (when :data:`DIAGNOSTIC_BASE` is in the set and 'proposed' among the
+        controllers).
+
+    Raises
+    ------
+    ScenarioError, ParameterError
+        Unknown scenario, controller or plant.
+    """
+    if plant not in ("rig", "paper"):
+        raise ParameterError(f"plant {plant!r}: allowed rig, paper")
+    names = list(SCENARIOS if scenarios is None else scenarios)
+    ctrls = list(CONTROLLERS if controllers is None else controllers)
+    for c in ctrls:
+        if c not in CONTROLLERS:
+            raise ParameterError(f"unknown controller {c!r}: allowed {', '.join(CONTROLLERS)}")
+    if not names or not ctrls:
+        raise ParameterError("nothing to run: give at least one scenario and one controller")
+    loaded = []
+    for n in names:
+        sc = load_scenario(n, rig)
+        loaded.append(sc.with_duration(duration) if duration is not None else sc)
+    specs = [RunSpec(sc, c, plant, seed) for sc in loaded for c in ctrls]
+    by_name = {sc.name: sc for sc in loaded}
+    if extras and INTERACTION_BASE in by_name:
+        for half in interaction_scenarios(by_name[INTERACTION_BASE]):
+            specs += [RunSpec(half, c, plant, seed, group="interaction") for c in ctrls]
+    if extras and DIAGNOSTIC_BASE in by_name and "proposed" in ctrls:
+        base = by_name[DIAGNOSTIC_BASE]
+        for suffix, viscous, aw, what in (
+            ("viscous-friction", True, False, "plant with viscous friction only"),
+            ("anti-windup", False, True, "proposed controller with anti-windup"),
+        ):
+            sc = diagnostic_scenario(base, suffix, what)
+            specs.append(RunSpec(sc, "proposed", plant, seed, "diagnostic", viscous, aw))
+    return specs

@@ -1,0 +1,152 @@
+"""The reproduction's summary from its runs: interaction, transient invariance, linear loops.
+
+:func:`summarize` builds the :class:`~pneutrack.report.summary.ReproduceSummary` from the runs'
+records, without reading any file: the interaction comes from the two single-channel runs'
+metrics (:func:`pneutrack.metrics.interaction_from_runs`), the transient invariance from the
+step runs' normalized responses (:func:`step_responses`, computed where the run's log is in
+memory), and the claims from :func:`pneutrack.report.claims.evaluate_claims`.
+
+Which runs: the interaction halves are the ``interaction`` runs derived from the same
+scenario (the one with force steps only, the one with position steps only); the
+transient invariance of a controller compares the step scenarios of the figure that shows
+it (:meth:`~pneutrack.report.summary.Catalogue.step_figure`: Fig. 7 for P, Fig. 8 for the
+proposed controller, the first step figure for a controller the paper does not show).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
+
+from pneutrack._types import Array
+from pneutrack.metrics import (
+    StepLike,
+    interaction_from_runs,
+    normalized_step_response,
+    response_spread,
+)
+from pneutrack.params import Rig
+from pneutrack.report.claims import evaluate_claims
+from pneutrack.report.summary import (
+    Catalogue,
+    InteractionRecord,
+    Invariance,
+    LinearLoop,
+    ReproduceSummary,
+    RigFigures,
+    RunRecord,
+    controller_order,
+    scenario_order,
+)
+from pneutrack.results import SimResult
+
+__all__ = [
+    "TRANSIENT_HORIZON",
+    "StepResponses",
+    "step_responses",
+    "linear_loops",
+    "summarize",
+]
+
+TRANSIENT_HORIZON = 1.0
+"""Seconds of each step response compared by the transient-invariance metric."""
+
+StepResponses = tuple[tuple[str, Array], ...]
+"""A run's normalized step responses: ``(channel, (y - y(t_s)) / h)`` per step, in order."""
+
+
+def step_responses(
+    result: SimResult, steps: Sequence[StepLike], horizon: float = TRANSIENT_HORIZON
+) -> StepResponses:
+    """:func:`pneutrack.metrics.normalized_step_response` of every non-zero step."""
+    return tuple(
+        (s.channel, normalized_step_response(result, s, horizon)) for s in steps if s.height != 0.0
+    )
+
+
+def linear_loops(rig: Rig, controllers: Sequence[str]) -> dict[str, LinearLoop]:
+    """:func:`pneutrack.loops.linear_summary` of each controller, as report records."""
+    from pneutrack.design import design
+    from pneutrack.loops import linear_summary
+
+    d = design(rig)
+    return {c: LinearLoop.from_dict(linear_summary(d, c).to_dict()) for c in controllers}
+
+
+def _interaction(runs: Sequence[RunRecord], controller: str) -> InteractionRecord | None:
+    halves: dict[str, dict[str, RunRecord]] = {}
+    for r in runs:
+        if r.group == "interaction" and r.controller == controller and r.scenario.derived_from:
+            chans = {s.channel for s in r.scenario.steps if s.height != 0.0}
+            if len(chans) == 1:
+                halves.setdefault(r.scenario.derived_from, {})[chans.pop()] = r
+    for pair in halves.values():
+        if "F" in pair and "x" in pair:
+            fo, xo = pair["F"], pair["x"]
+            m = interaction_from_runs(fo.metrics, xo.metrics)
+            return InteractionRecord(m, ((fo.name, controller), (xo.name, controller)))
+    return None
+
+
+def _invariance(
+    runs: Sequence[RunRecord],
+    catalogue: Catalogue,
+    controller: str,
+    responses: Callable[[RunRecord], StepResponses],
+) -> Invariance | None:
+    fig = catalogue.step_figure(controller)
+    if fig is None:
+        return None
+    by = {(r.name, r.controller): r for r in runs if r.group == "paper"}
+    chosen = [
+        by[(s.name, controller)]
+        for s in catalogue.figure(fig)
+        if s.reference_kind == "steps" and (s.name, controller) in by
+    ]
+    if not chosen:
+        return None
+    resp = [responses(r) for r in chosen]
+
+    def spread(ch: str) -> float | None:
+        return response_spread([y for rr in resp for c, y in rr if c == ch])
+
+    return Invariance(tuple(r.name for r in chosen), TRANSIENT_HORIZON, spread("F"), spread("x"))
+
+
+def summarize(
+    runs: Sequence[RunRecord],
+    rig: Rig,
+    responses: Callable[[RunRecord], StepResponses],
+    linear: Mapping[str, LinearLoop] | None = None,
+) -> ReproduceSummary:
+    """The top-level summary: runs, interaction, transient invariance, linear loops, claims.
+
+    Parameters
+    ----------
+    runs : sequence of RunRecord
+        Every run, in any order (sorted here: paper order, then controller order).
+    rig : Rig
+        The figures the claims quote (valve limit, A/D counts, friction).
+    responses : callable
+        ``responses(run)``: the run's :func:`step_responses`; asked only for the step runs
+        the transient invariance compares.
+    linear : mapping, optional
+        :func:`linear_loops` per controller, computed when not given.
+    """
+    ordered = tuple(
+        sorted(runs, key=lambda r: (*scenario_order(r.name), controller_order(r.controller)))
+    )
+    ctrls = sorted({r.controller for r in ordered}, key=controller_order)
+    catalogue = Catalogue.of(ordered)
+    interaction = {c: i for c in ctrls if (i := _interaction(ordered, c)) is not None}
+    invariance = {
+        c: v for c in ctrls if (v := _invariance(ordered, catalogue, c, responses)) is not None
+    }
+    summary = ReproduceSummary(
+        runs=ordered,
+        rig=RigFigures.of(rig),
+        interaction=interaction,
+        transient_invariance=invariance,
+        linear=dict(linear) if linear is not None else linear_loops(rig, ctrls),
+    )
+    return replace(summary, claims=evaluate_claims(summary))
