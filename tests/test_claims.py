@@ -326,6 +326,35 @@ def _text(c: Claim) -> str:
     return " ".join([c.measure, c.explanation, *(v for _, v in c.values)])
 
 
+def test_a_diverged_run_feeds_no_verdict_and_is_named(rig: Rig) -> None:
+    """A diverged run's metrics (those of its partial log) must not decide a verdict or
+    appear in an explanation; every claim that needs it says which run diverged. Before
+    the fix, claims._Runs.get returned the diverged run on both branches, so its numbers
+    fed the explanations (here its 7.77 mm hunt) and the Fig. 8 statistics were judged."""
+    ok = _summary(rig)
+    # Control: while fig8b/proposed is ok its hunt is quoted.
+    assert any("fig8b: 7.77 mm peak-to-peak" in c.explanation for c in evaluate_claims(ok))
+    status = "diverged: state not finite at t = 2.100 s"
+    runs = tuple(
+        replace(r, metrics=replace(r.metrics, status=status))
+        if r.key == "fig8b/proposed" else r
+        for r in ok.runs
+    )  # fmt: skip
+    claims = {c.id: c for c in evaluate_claims(replace(ok, runs=runs))}
+    for cid in ("fig8-stats", "p-large-errors", "proposed-transient-invariant", "smaller-steps"):
+        c = claims[cid]
+        assert c.verdict == "not assessed", cid
+        assert "fig8b/proposed" in c.explanation and status in c.explanation, cid
+    assert "fig8-std-e_x" not in claims  # not judged on fig8a alone either
+    for c in claims.values():
+        assert "7.77" not in _text(c), c.id
+        assert "fig8b:" not in c.explanation, c.id
+    # Claims that use it only as supporting evidence say it was left out.
+    expl = claims["proposed-interaction"].explanation
+    assert claims["proposed-interaction"].verdict == "disagrees"
+    assert "fig8a: 2.00 mm peak-to-peak" in expl and "Not used (diverged): fig8b/proposed" in expl
+
+
 def test_step_heights_in_the_prose_are_the_scenarios_own(rig: Rig) -> None:
     """The invariance explanation quotes the step heights of the compared scenarios (±500 N /
     ±0.05 m for fig8a/b) and the commands they ask for: with ±250 N / ±0.02 m steps it

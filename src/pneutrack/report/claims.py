@@ -16,7 +16,8 @@ are found by their group and variant and named by the scenario they were derived
 Step heights quoted in the prose are the scenarios' own.
 
 Verdicts: ``agrees``, ``partly`` (some of the compared cases agree), ``disagrees``, or
-``not assessed`` (the runs needed are not in the set).
+``not assessed`` (the runs needed are not in the set, or one of them diverged: a run that
+did not reach its end feeds no verdict and no explanation, and the claim names it).
 
 Thresholds (documented choices, not tuned to the results)
 ---------------------------------------------------------
@@ -59,7 +60,7 @@ from pneutrack.report.evidence import (
     transient_explanation,
     vibration_explanation,
 )
-from pneutrack.report.summary import Claim, ReproduceSummary, Verdict, names_text
+from pneutrack.report.summary import Claim, ReproduceSummary, RunRecord, Verdict, names_text
 
 __all__ = [
     "PAPER",
@@ -104,6 +105,17 @@ def _not_assessed(cid: str, figure: str, claim: str, what: str) -> Claim:
     )
 
 
+def _diverged(cid: str, figure: str, claim: str, measure: str, bad: Sequence[RunRecord]) -> Claim:
+    """A claim whose runs include diverged ones: not assessed, and which ones."""
+    keys = ", ".join(r.key for r in bad)
+    return _claim(
+        cid, figure, claim, measure, "not assessed",
+        [(f"{r.key} status", r.status) for r in bad],
+        f"{keys} did not reach the end of the run ({bad[0].status}); a diverged run feeds "
+        "no verdict",
+    )  # fmt: skip
+
+
 def _match(sim: float | None, paper: float, floor: float, is_mean: bool) -> bool:
     if sim is None:
         return False
@@ -125,6 +137,9 @@ def _fig8_numbers(R: RunIndex) -> list[Claim]:
         "say over which samples; over whole runs the step transients dominate); "
         f"matched within a factor {PAPER_FACTOR:g}"
     )
+    bad = R.diverged(pairs)
+    if bad:
+        return [_diverged("fig8-stats", fig, claim_base + "error statistics", measure_base, bad)]
     runs = [R.by[p].metrics for p in pairs]
     out = []
     keys: tuple[tuple[ErrorKey, Fmt, float], ...] = (
@@ -180,28 +195,32 @@ def _p_interaction(R: RunIndex) -> list[Claim]:
             "step alone): the held channel's largest |e|, relative to that channel's own step; "
             f"shown when >= {100 * VISIBLE:g} % (the settling band)"
         )
-        xf, fx = p.metrics.x_from_F, p.metrics.F_from_x
-        ok = xf.relative >= VISIBLE and fx.relative >= VISIBLE
-        part = xf.relative >= VISIBLE or fx.relative >= VISIBLE
-        out.append(
-            _claim(
-                "p-interaction",
-                "Fig. 7",
-                claim,
-                measure,
-                "agrees" if ok else ("partly" if part else "disagrees"),
-                [
-                    (
-                        "x excursion from the F step",
-                        f"{mm(xf.max_abs, 2)} ({pct(100 * xf.relative)} of the x step)",
-                    ),
-                    (
-                        "F excursion from the x step",
-                        f"{newton(fx.max_abs, 1)} ({pct(100 * fx.relative)} of the F step)",
-                    ),
-                ],
+        bad = R.diverged(p.runs)
+        if bad:
+            out.append(_diverged("p-interaction", "Fig. 7", claim, measure, bad))
+        else:
+            xf, fx = p.metrics.x_from_F, p.metrics.F_from_x
+            ok = xf.relative >= VISIBLE and fx.relative >= VISIBLE
+            part = xf.relative >= VISIBLE or fx.relative >= VISIBLE
+            out.append(
+                _claim(
+                    "p-interaction",
+                    "Fig. 7",
+                    claim,
+                    measure,
+                    "agrees" if ok else ("partly" if part else "disagrees"),
+                    [
+                        (
+                            "x excursion from the F step",
+                            f"{mm(xf.max_abs, 2)} ({pct(100 * xf.relative)} of the x step)",
+                        ),
+                        (
+                            "F excursion from the x step",
+                            f"{newton(fx.max_abs, 1)} ({pct(100 * fx.relative)} of the F step)",
+                        ),
+                    ],
+                )
             )
-        )
     claim = "Eq. (19): the proposed controller removes the interaction"
     q = inter.get("proposed")
     if q is None or p is None:
@@ -211,6 +230,10 @@ def _p_interaction(R: RunIndex) -> list[Claim]:
         "same single-channel runs as for P; agrees when the proposed controller's "
         f"excursions are smaller than P's and below {100 * VISIBLE:g} % of the own step"
     )
+    bad = R.diverged([*q.runs, *p.runs])
+    if bad:
+        out.append(_diverged("proposed-interaction", "Figs. 7-8", claim, measure, bad))
+        return out
     rows = []
     ok_all = True
     for lab, fmt, qe, pe in (
@@ -262,6 +285,9 @@ def _p_vibration(R: RunIndex) -> Claim:
         f"de-meaned e_x in the steady window: peak-to-peak >= {VIBRATION_COUNTS} A/D counts "
         f"({mm(lim_x, 2)}) at a zero-crossing frequency below {VIBRATION_HZ:g} Hz"
     )
+    bad = R.diverged((n, ctrl) for n in names)
+    if bad:
+        return _diverged("p-vibration", fig, claim, measure, bad)
     rows = []
     hits = 0
     for n in names:
@@ -297,6 +323,9 @@ def _p_large_errors(R: RunIndex) -> Claim:
         f"P ({p_text}) against the proposed controller on the same references ({q_text}): "
         "steady-window and whole-run RMS errors larger for P"
     )
+    bad = R.diverged([x for n, q in names for x in ((n, ctrl), (q, "proposed"))])
+    if bad:
+        return _diverged("p-large-errors", fig, claim, measure, bad)
     rows = []
     ok_steady = True
     ok_whole = True
@@ -349,6 +378,10 @@ def _invariance(R: RunIndex) -> list[Claim]:
             "when they differ by at most "
             f"{100 * INVARIANT_TOL:g} % of the step"
         )
+        bad = R.diverged((n, ctrl) for n in d.scenarios)
+        if bad:
+            out.append(_diverged(cid, fig, claim, measure, bad))
+            continue
         spreads = [v for v in (d.F, d.x) if v is not None]
         invariant = all(v <= INVARIANT_TOL for v in spreads)
         ok = invariant if want_invariant else not invariant
@@ -390,6 +423,7 @@ def _smaller_errors(R: RunIndex) -> list[Claim]:
         scen = R.cat.figure(fig, "proposed")
         kinds = sorted({s.reference_kind for s in scen})
         label = kinds[0] if len(kinds) == 1 else "mixed"
+        cid = f"smaller-{label.replace('/', '-')}"
         names = [s.name for s in scen]
         claim = f"{fig}: the proposed controller's errors are much smaller than P's ({label})"
         pairs = [n for n in names if (n, "p") in R.by and (n, "proposed") in R.by]
@@ -400,6 +434,10 @@ def _smaller_errors(R: RunIndex) -> list[Claim]:
             f"whole-run RMS of e_x and e_f, proposed / P <= {MUCH_SMALLER:g} on each "
             "scenario and channel"
         )
+        bad = R.diverged((n, c) for n in pairs for c in ("p", "proposed"))
+        if bad:
+            out.append(_diverged(cid, fig, claim, measure, bad))
+            continue
         rows = []
         n_ok = 0
         n_all = 0
@@ -427,7 +465,6 @@ def _smaller_errors(R: RunIndex) -> list[Claim]:
             vib = vibration_explanation(R, pairs)
             if vib:
                 expl += " " + vib
-        cid = f"smaller-{label.replace('/', '-')}"
         out.append(_claim(cid, fig, claim, measure, verdict, rows, expl.strip()))
     return out
 

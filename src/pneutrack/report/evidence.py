@@ -1,7 +1,8 @@
 """The evidence the claims read: runs by (scenario, controller), formatting, explanation prose.
 
 :class:`RunIndex` is the summary's runs with the scenario :class:`~pneutrack.report.summary.
-Catalogue`. The explanation
+Catalogue`; its :meth:`~RunIndex.get` returns only runs that went to their end, so a
+diverged run never feeds a number into a verdict or an explanation. The explanation
 functions assemble, from further metrics, why the simulation disagrees with a claim: the
 linear loop's overshoot and the unsaturated commands (NOTES traps 4 and 5), saturation,
 the steady-state limit cycle against friction, and the diagnostic runs.
@@ -24,6 +25,7 @@ __all__ = [
     "heights_text",
     "pooled_stats",
     "RunIndex",
+    "not_used",
     "saturation_text",
     "transient_explanation",
     "vibration_explanation",
@@ -91,12 +93,17 @@ class RunIndex:
         self.cat = Catalogue.of(summary.runs)
 
     def get(self, scenario: str, controller: str) -> RunRecord | None:
-        """The run if it is present (as claims._Runs.get did: whatever its status)."""
-        return self.by.get((scenario, controller))
+        """The run if it is present and went to its end; a diverged run is never returned."""
+        r = self.by.get((scenario, controller))
+        return r if r is not None and r.ok else None
 
     def have(self, pairs: Iterable[tuple[str, str]]) -> bool:
         """Every run is present (whatever its status)."""
         return all(p in self.by for p in pairs)
+
+    def diverged(self, pairs: Iterable[tuple[str, str]]) -> list[RunRecord]:
+        """The runs among ``pairs`` that are present and did not reach their end."""
+        return [r for p in pairs if (r := self.by.get(p)) is not None and not r.ok]
 
     def names(self, figure: tuple[str, str]) -> list[str]:
         """Names of the scenarios of ``(figure, controller)``, in the paper's order."""
@@ -124,6 +131,13 @@ class RunIndex:
         if r is None or not r.scenario.derived_from:
             return "the base scenario"
         return r.scenario.derived_from
+
+
+def not_used(bad: Sequence[RunRecord]) -> str:
+    """A sentence naming the diverged runs left out of an explanation ('' when none)."""
+    if not bad:
+        return ""
+    return "Not used (diverged): " + "; ".join(f"{r.key} ({r.status})" for r in bad) + "."
 
 
 def saturation_text(runs: Sequence[RunRecord], u_max: float) -> str:
@@ -176,7 +190,7 @@ def transient_explanation(R: RunIndex, names: Sequence[str]) -> str:
             f"and the controller's integrators wind up (NOTES trap 5). "
         )
     aw = R.diagnostic(names, anti_windup=True)
-    if aw is not None:
+    if aw is not None and aw.ok:
         o = _overshoots(aw.metrics)
         w = aw.metrics.whole
         text += (
@@ -184,7 +198,8 @@ def transient_explanation(R: RunIndex, names: Sequence[str]) -> str:
             f"controller): overshoot {o.get('F', 0.0):.0f} % (force) and {o.get('x', 0.0):.0f} % "
             f"(position), whole-run RMS e_x {mm(w.e_x.rms)}, e_f {newton(w.e_f.rms)}."
         )
-    return text
+    bad = R.diverged([(n, "proposed") for n in names]) + ([aw] if aw and not aw.ok else [])
+    return text.rstrip() + " " + not_used(bad) if bad else text
 
 
 def vibration_explanation(R: RunIndex, names: Sequence[str]) -> str:
@@ -211,11 +226,12 @@ def vibration_explanation(R: RunIndex, names: Sequence[str]) -> str:
             f"and stiction (breakaway {s.rig.F_s:g} N) make the pistons stick and slip. "
         )
     vis = R.diagnostic(names, viscous_only=True)
-    if vis is not None and vis.metrics.steady.e_x.std is not None:
+    if vis is not None and vis.ok and vis.metrics.steady.e_x.std is not None:
         m = vis.metrics
         text += (
             f"Diagnostic {vis.scenario.derived_from} with viscous friction only: steady std e_x "
             f"{mm(m.steady.e_x.std)}, e_f {newton(m.steady.e_f.std)}, "
             f"vibration {mm(m.vibration.e_x.p2p, 3)} peak-to-peak."
         )
-    return text
+    bad = R.diverged([(n, "proposed") for n in names]) + ([vis] if vis and not vis.ok else [])
+    return (text + " " + not_used(bad)).strip() if bad else text

@@ -127,7 +127,7 @@ class RunRecord:
 
     @property
     def ok(self) -> bool:
-        """The run went to its end (``status == 'ok'``)."""
+        """The run went to its end; a run that did not (diverged) feeds no claim."""
         return self.metrics.ok
 
     @property
@@ -343,7 +343,7 @@ class Claim(Record):
         The values that decide the verdict, formatted (mm and N).
     verdict : Verdict
     explanation : str
-        Where the simulation disagrees, why, from further metrics.
+        Where the simulation disagrees (or a run diverged), why, from further metrics.
     """
 
     id: str
