@@ -248,7 +248,7 @@ def test_claims_without_runs_are_not_assessed(rig: Rig) -> None:
     assert by["fig8-stats"].measure == "fig8a, fig8b"
     assert by["p-large-errors"].measure == "fig7a/b with P and fig8a/b with proposed"
     assert [c.id for c in claims if c.id.startswith("smaller-")] == [
-        "smaller-steps", "smaller-step/sine", "smaller-sine/sine",
+        "smaller-steps", "smaller-step-sine", "smaller-sine-sine",
     ]  # fmt: skip
 
 
@@ -256,14 +256,17 @@ def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
     """The summary JSON as the code before the typed records wrote it (tests/data: reproduce
     of commit a8de49d, fig7a and fig8a with p and proposed, 1.5 s, interaction and diagnostic
     runs) loads into a ReproduceSummary that writes the same JSON back, and judging it again
-    gives the stored claims, text for text."""
+    gives the stored claims, text for text. The one change: claims that are not assessed
+    now get the same id as assessed ones ('smaller-step-sine', not 'smaller-step/sine')."""
     data = json.loads((DATA / "summary-a8de49d.json").read_text(encoding="utf-8"))
     scenarios = {
         s.scenario.name: s.scenario for s in plan(Rig(), scenarios=["fig7a", "fig8a"], duration=1.5)
     }
     summary = ReproduceSummary.from_dict(data, scenarios.__getitem__)
     assert summary.to_dict() == data
-    assert evaluate_claims(summary) == summary.claims
+    fixed = {"smaller-step/sine": "smaller-step-sine", "smaller-sine/sine": "smaller-sine-sine"}
+    stored = [replace(c, id=fixed.get(c.id, c.id)) for c in summary.claims]
+    assert list(evaluate_claims(summary)) == stored
 
 
 # ------------------------------------------------------------ synthetic summaries

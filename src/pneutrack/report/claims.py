@@ -428,7 +428,7 @@ def _smaller_errors(R: RunIndex) -> list[Claim]:
         claim = f"{fig}: the proposed controller's errors are much smaller than P's ({label})"
         pairs = [n for n in names if (n, "p") in R.by and (n, "proposed") in R.by]
         if not pairs:
-            out.append(_not_assessed(f"smaller-{label}", fig, claim, ", ".join(names)))
+            out.append(_not_assessed(cid, fig, claim, ", ".join(names)))
             continue
         measure = (
             f"whole-run RMS of e_x and e_f, proposed / P <= {MUCH_SMALLER:g} on each "
