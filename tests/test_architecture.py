@@ -22,6 +22,7 @@ PACKAGE = Path(pneutrack.__file__).parent
 # other on the plant, the converters, the controller and the results.
 LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("foundation", frozenset({"errors", "_types", "_jitcache"})),
+    ("records", frozenset({"codec"})),
     ("parameters", frozenset({"params"})),
     ("package", frozenset({"__init__"})),
     ("shared", frozenset({"lti", "sensors", "results", "scenarios"})),

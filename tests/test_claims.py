@@ -20,13 +20,20 @@ independent of the chamber volumes, hence exact for the nonlinear paper plant.
 
 from __future__ import annotations
 
+import json
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from pneutrack._types import CHANNELS
 from pneutrack.design import design
 from pneutrack.discrete import build_controller
 from pneutrack.loops import linear_summary
+from pneutrack.lti import LinearSummary
 from pneutrack.metrics import (
+    RunMetrics,
     interaction_metrics,
     normalized_step_response,
     run_metrics,
@@ -34,15 +41,24 @@ from pneutrack.metrics import (
 from pneutrack.params import Rig
 from pneutrack.plant import Plant
 from pneutrack.report.claims import evaluate_claims, pooled_stats
-from pneutrack.reproduce import interaction_scenarios
+from pneutrack.report.summary import (
+    Claim,
+    InteractionRecord,
+    Invariance,
+    ReproduceSummary,
+    RigFigures,
+    RunRecord,
+)
+from pneutrack.reproduce import interaction_scenarios, plan
 from pneutrack.results import SimResult
-from pneutrack.scenarios import Step, load_scenario
+from pneutrack.scenarios import SCENARIOS, Scenario, Step, load_scenario
 from pneutrack.sim import simulate
 
 DISTINCT = ("fig7a", "fig7b", "fig9a", "fig9b", "fig10a", "fig10b")  # fig8x = fig7x references
+DATA = Path(__file__).parent / "data"
 
 
-def run(plant: Plant, rig: Rig, controller: str, scenario: str) -> tuple[SimResult, dict]:  # type: ignore[type-arg]
+def run(plant: Plant, rig: Rig, controller: str, scenario: str) -> tuple[SimResult, RunMetrics]:
     sc = load_scenario(scenario, rig)
     res = simulate(plant, build_controller(rig, controller), sc.references(rig), seed=0)
     m = run_metrics(
@@ -76,10 +92,11 @@ def test_p_steady_state_error_on_the_rig(rig: Rig, rig_plant: Plant) -> None:
     """On the rig the mean errors match the derivation to a few per cent (the rig's orifice
     valves are calibrated to Table 1's k_q, k_p0) and P hunts about them (stiction)."""
     _, m = run(rig_plant, rig, "p", "fig7a")
-    assert m["steady"]["e_f"]["mean"] == pytest.approx(12.47, rel=0.05)
-    assert m["steady"]["e_x"]["mean"] == pytest.approx(1.055e-3, rel=0.15)
-    v = m["vibration"]["e_x"]
-    assert v["p2p"] > 1e-3 and 0.5 < v["freq_hz"] < 10.0  # 'slack vibrations', ~2 mm at ~2 Hz
+    assert m.steady.e_f.mean == pytest.approx(12.47, rel=0.05)
+    assert m.steady.e_x.mean == pytest.approx(1.055e-3, rel=0.15)
+    v = m.vibration.e_x
+    assert v.p2p is not None and v.freq_hz is not None
+    assert v.p2p > 1e-3 and 0.5 < v.freq_hz < 10.0  # 'slack vibrations', ~2 mm at ~2 Hz
 
 
 @pytest.mark.parametrize("controller", ["p", "proposed"])
@@ -94,10 +111,10 @@ def test_interaction_single_channel_runs(rig: Rig, rig_plant: Plant, controller:
     rx = simulate(rig_plant, ctrl, xo.references(rig))
     i = interaction_metrics(rf, rx, F_height=500.0, x_height=0.05)
     if controller == "p":
-        assert i["x_from_F"]["relative"] > 0.2 and i["F_from_x"]["relative"] > 0.2
+        assert i.x_from_F.relative > 0.2 and i.F_from_x.relative > 0.2
     else:
-        assert 0.02 < i["x_from_F"]["relative"] < 0.1
-        assert 0.02 < i["F_from_x"]["relative"] < 0.15
+        assert 0.02 < i.x_from_F.relative < 0.1
+        assert 0.02 < i.F_from_x.relative < 0.15
 
 
 def test_linear_loops_decouple_exactly(rig: Rig) -> None:
@@ -117,8 +134,9 @@ def test_proposed_steady_errors_smaller_than_p(rig: Rig, rig_plant: Plant, scena
     _, mp = run(rig_plant, rig, "p", scenario)
     _, mq = run(rig_plant, rig, "proposed", scenario)
     for key in ("e_f", "e_x"):
-        assert mq["steady"][key]["rms"] < mp["steady"][key]["rms"], key
-    assert mq["steady"]["e_f"]["rms"] < 0.15 * mp["steady"]["e_f"]["rms"]
+        q, p = mq.steady.of(key).rms, mp.steady.of(key).rms  # type: ignore[arg-type]
+        assert q is not None and p is not None and q < p, key
+    assert (mq.steady.e_f.rms or 0.0) < 0.15 * (mp.steady.e_f.rms or 0.0)
 
 
 @pytest.mark.parametrize("scenario", ["fig10a", "fig10b"])
@@ -127,7 +145,8 @@ def test_proposed_much_smaller_errors_sine_sine(rig: Rig, rig_plant: Plant, scen
     _, mp = run(rig_plant, rig, "p", scenario)
     _, mq = run(rig_plant, rig, "proposed", scenario)
     for key in ("e_f", "e_x"):
-        assert mq["whole"][key]["rms"] < 0.25 * mp["whole"][key]["rms"], key
+        q, p = mq.whole.of(key).rms, mp.whole.of(key).rms  # type: ignore[arg-type]
+        assert q is not None and p is not None and q < 0.25 * p, key
 
 
 def test_proposed_step_errors_not_smaller_finding(rig: Rig, rig_plant: Plant) -> None:
@@ -140,10 +159,10 @@ def test_proposed_step_errors_not_smaller_finding(rig: Rig, rig_plant: Plant) ->
     lin = linear_summary(design(rig), "proposed")
     assert lin.overshoot_F_pct == pytest.approx(20.1, abs=0.5)
     assert lin.overshoot_x_pct == pytest.approx(57.8, abs=0.5)
-    os = {s["channel"]: s["overshoot_pct"] for s in mq["steps"]}
+    os = {s.channel: s.overshoot_pct for s in mq.steps}
     assert os["F"] > lin.overshoot_F_pct and os["x"] > lin.overshoot_x_pct
-    assert mq["saturation"]["u_b"] > 0.01
-    assert mq["whole"]["e_x"]["rms"] > mp["whole"]["e_x"]["rms"]
+    assert mq.saturation.u_b > 0.01
+    assert (mq.whole.e_x.rms or 0.0) > (mp.whole.e_x.rms or 0.0)
 
 
 def test_proposed_limit_cycle_is_friction(rig: Rig, rig_plant: Plant) -> None:
@@ -151,12 +170,13 @@ def test_proposed_limit_cycle_is_friction(rig: Rig, rig_plant: Plant) -> None:
     stiction the proposed controller's integrators hunt, ~3 mm peak-to-peak at ~3 Hz; with
     viscous friction only the steady std drops below 0.02 mm."""
     _, m = run(rig_plant, rig, "proposed", "fig8a")
-    v = m["vibration"]["e_x"]
-    assert v["p2p"] > 2e-3 and 1.0 < v["freq_hz"] < 6.0
-    assert m["steady"]["e_x"]["std"] > 3 * 0.2e-3
+    v = m.vibration.e_x
+    assert v.p2p is not None and v.freq_hz is not None
+    assert v.p2p > 2e-3 and 1.0 < v.freq_hz < 6.0
+    assert (m.steady.e_x.std or 0.0) > 3 * 0.2e-3
     _, mv = run(rig_plant.with_viscous_friction_only(), rig, "proposed", "fig8a")
-    assert mv["steady"]["e_x"]["std"] < 2e-5
-    assert mv["vibration"]["e_x"]["p2p"] < 1e-4
+    assert (mv.steady.e_x.std or 1.0) < 2e-5
+    assert (mv.vibration.e_x.p2p or 1.0) < 1e-4
 
 
 def _small_steps(
@@ -212,17 +232,143 @@ def test_pooled_stats_equals_concatenation() -> None:
     got = pooled_stats([error_stats(a), error_stats(b)])
     ref = error_stats(np.concatenate([a, b]))
     np.testing.assert_allclose(
-        [got["mean"], got["std"], got["rms"]],
-        [ref["mean"], ref["std"], ref["rms"]],
+        [got.mean, got.std, got.rms, got.max_abs],
+        [ref.mean, ref.std, ref.rms, ref.max_abs],
         rtol=1e-12,
         atol=0,
     )
+    assert got.n == ref.n
 
 
-def test_claims_without_runs_are_not_assessed() -> None:
-    summary = {
-        "runs": [], "interaction": {}, "transient_invariance": {}, "linear": {}, "u_max": 5.0,
-        "lsb": {"x": 7.3e-5, "F": 0.49}, "friction": {"F_c": 30.0, "F_s": 50.0, "B": 223.0},
-    }  # fmt: skip
-    claims = evaluate_claims(summary)
-    assert claims and all(c["verdict"] == "not assessed" for c in claims)
+def test_claims_without_runs_are_not_assessed(rig: Rig) -> None:
+    claims = evaluate_claims(ReproduceSummary(runs=(), rig=RigFigures.of(rig)))
+    assert claims and all(c.verdict == "not assessed" for c in claims)
+    # What each needs is named from the builtin scenarios' [paper] metadata.
+    by = {c.id: c for c in claims}
+    assert by["fig8-stats"].measure == "fig8a, fig8b"
+    assert by["p-large-errors"].measure == "fig7a/b with P and fig8a/b with proposed"
+    assert [c.id for c in claims if c.id.startswith("smaller-")] == [
+        "smaller-steps", "smaller-step-sine", "smaller-sine-sine",
+    ]  # fmt: skip
+
+
+def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
+    """The summary JSON as the code before the typed records wrote it (tests/data: reproduce
+    of commit a8de49d, fig7a and fig8a with p and proposed, 1.5 s, interaction and diagnostic
+    runs) loads into a ReproduceSummary that writes the same JSON back, and judging it again
+    gives the stored claims, text for text. The one change: claims that are not assessed
+    now get the same id as assessed ones ('smaller-step-sine', not 'smaller-step/sine')."""
+    data = json.loads((DATA / "summary-a8de49d.json").read_text(encoding="utf-8"))
+    scenarios = {
+        s.scenario.name: s.scenario for s in plan(Rig(), scenarios=["fig7a", "fig8a"], duration=1.5)
+    }
+    summary = ReproduceSummary.from_dict(data, scenarios.__getitem__)
+    assert summary.to_dict() == data
+    fixed = {"smaller-step/sine": "smaller-step-sine", "smaller-sine/sine": "smaller-sine-sine"}
+    stored = [replace(c, id=fixed.get(c.id, c.id)) for c in summary.claims]
+    assert list(evaluate_claims(summary)) == stored
+
+
+# ------------------------------------------------------------ synthetic summaries
+
+_LIN = LinearSummary(20.1, 57.8, 1e-21, 1e-13, 0.02, 400.0, 80.0, 0.01)
+
+
+def _synthetic(sc: Scenario, controller: str, rig: Rig, hunt: float) -> RunRecord:
+    """A run that tracks the references with a steady hunt of ``hunt`` m amplitude at 3 Hz
+    on x and 1 N on F (no simulation: claims read only metrics)."""
+    refs = sc.references(rig)
+    t = np.arange(len(refs)) * rig.timing.Ts
+    data = np.zeros((len(refs), len(CHANNELS)))
+    col = CHANNELS.index
+    data[:, col("t")] = t
+    data[:, col("F_ref")], data[:, col("x_ref")] = refs[:, 0], refs[:, 1]
+    data[:, col("F")] = refs[:, 0] - np.sin(2 * np.pi * 5.0 * t)
+    data[:, col("x")] = refs[:, 1] - hunt * np.sin(2 * np.pi * 3.0 * t)
+    m = run_metrics(
+        SimResult(data, {"status": "ok"}), steps=sc.steps, steady=sc.steady, scenario=sc.name,
+        controller=controller, plant="rig", u_max=rig.valve.u_max,
+    )  # fmt: skip
+    return RunRecord(m, sc)
+
+
+def _summary(rig: Rig, scenarios: dict[str, Scenario] | None = None) -> ReproduceSummary:
+    """Every builtin with p and proposed; fig8b/proposed hunts with a distinctive 7.77 mm
+    peak-to-peak; interaction figures that make the proposed-interaction claim disagree."""
+    sc = scenarios or {n: load_scenario(n) for n in SCENARIOS}
+    runs = tuple(
+        _synthetic(sc[n], c, rig, 3.885e-3 if (n, c) == ("fig8b", "proposed") else 1e-3)
+        for n in SCENARIOS
+        for c in ("p", "proposed")
+    )
+    inter = {
+        c: InteractionRecord(
+            interaction_metrics(r, r, F_height=500.0, x_height=0.05),
+            (("fig7a-F-only", c), ("fig7a-x-only", c)),
+        )
+        for c, r in (("p", _raw(rig, 0.02)), ("proposed", _raw(rig, 0.004)))
+    }
+    return ReproduceSummary(
+        runs=runs,
+        rig=RigFigures.of(rig),
+        interaction=inter,
+        transient_invariance={"proposed": Invariance(("fig8a", "fig8b"), 1.0, 0.3, 0.6)},
+        linear={"p": _LIN, "proposed": _LIN},
+    )
+
+
+def _raw(rig: Rig, err: float) -> SimResult:
+    """A log whose x error is ``err`` m and F error ``err * 1e4`` N throughout."""
+    data = np.zeros((100, len(CHANNELS)))
+    data[:, CHANNELS.index("x")] = -err
+    data[:, CHANNELS.index("F")] = -1e4 * err
+    return SimResult(data)
+
+
+def _text(c: Claim) -> str:
+    return " ".join([c.measure, c.explanation, *(v for _, v in c.values)])
+
+
+def test_a_diverged_run_feeds_no_verdict_and_is_named(rig: Rig) -> None:
+    """A diverged run's metrics (those of its partial log) must not decide a verdict or
+    appear in an explanation; every claim that needs it says which run diverged. Before
+    the fix, claims._Runs.get returned the diverged run on both branches, so its numbers
+    fed the explanations (here its 7.77 mm hunt) and the Fig. 8 statistics were judged."""
+    ok = _summary(rig)
+    # Control: while fig8b/proposed is ok its hunt is quoted.
+    assert any("fig8b: 7.77 mm peak-to-peak" in c.explanation for c in evaluate_claims(ok))
+    status = "diverged: state not finite at t = 2.100 s"
+    runs = tuple(
+        replace(r, metrics=replace(r.metrics, status=status))
+        if r.key == "fig8b/proposed" else r
+        for r in ok.runs
+    )  # fmt: skip
+    claims = {c.id: c for c in evaluate_claims(replace(ok, runs=runs))}
+    for cid in ("fig8-stats", "p-large-errors", "proposed-transient-invariant", "smaller-steps"):
+        c = claims[cid]
+        assert c.verdict == "not assessed", cid
+        assert "fig8b/proposed" in c.explanation and status in c.explanation, cid
+    assert "fig8-std-e_x" not in claims  # not judged on fig8a alone either
+    for c in claims.values():
+        assert "7.77" not in _text(c), c.id
+        assert "fig8b:" not in c.explanation, c.id
+    # Claims that use it only as supporting evidence say it was left out.
+    expl = claims["proposed-interaction"].explanation
+    assert claims["proposed-interaction"].verdict == "disagrees"
+    assert "fig8a: 2.00 mm peak-to-peak" in expl and "Not used (diverged): fig8b/proposed" in expl
+
+
+def test_step_heights_in_the_prose_are_the_scenarios_own(rig: Rig) -> None:
+    """The invariance explanation quotes the step heights of the compared scenarios (±500 N /
+    ±0.05 m for fig8a/b) and the commands they ask for: with ±250 N / ±0.02 m steps it
+    says so, and the unsaturated commands scale with them."""
+    base = {n: load_scenario(n) for n in SCENARIOS}
+    c = {c.id: c for c in evaluate_claims(_summary(rig, base))}["proposed-transient-invariant"]
+    assert "the ±500 N / ±0.05 m steps ask for 10 V and 20 V unsaturated" in c.explanation
+    small = dict(base)
+    for n, sign in (("fig8a", 1.0), ("fig8b", -1.0)):
+        small[n] = replace(
+            base[n], steps=(Step(0.5, "F", sign * 250.0), Step(0.5, "x", sign * 0.02))
+        )
+    c = {c.id: c for c in evaluate_claims(_summary(rig, small))}["proposed-transient-invariant"]
+    assert "the ±250 N / ±0.02 m steps ask for 5 V and 8 V unsaturated" in c.explanation

@@ -15,6 +15,9 @@ r = (F_ref, x_ref), in this order; SI units; arrays float64, time-major.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from typing import TypeAlias
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -31,6 +34,8 @@ __all__ = [
     "METHODS",
     "PLANTS",
     "OVERRUN_POLICIES",
+    "JSON",
+    "JSONObject",
     "JsonDict",
 ]
 
@@ -39,10 +44,13 @@ Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
 """Complex array (frequency responses, poles)."""
 BoolArray = NDArray[np.bool_]
-JsonDict = dict[str, object]
-"""A JSON object on its way to a file (a manifest, a log header): keys, then any JSON value.
-
-Not for data that flows between modules: that has a dataclass."""
+JSON: TypeAlias = "None | bool | int | float | str | Sequence[JSON] | Mapping[str, JSON]"
+"""A JSON value as :func:`json.loads` returns it (or as a ``to_dict()`` builds it)."""
+JSONObject: TypeAlias = Mapping[str, JSON]
+"""A JSON object, read-only."""
+JsonDict: TypeAlias = dict[str, JSON]
+"""A JSON object being built for a file (a manifest, a log header). Not for data that flows
+between modules: that has a dataclass."""
 
 CHANNELS: tuple[str, ...] = (
     "t", "F_ref", "x_ref", "F", "x", "F_meas", "x_meas",

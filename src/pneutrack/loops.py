@@ -31,12 +31,11 @@ from pneutrack._types import METHODS, Array, CArray
 from pneutrack.design import Design, assemble, check_name, realize
 from pneutrack.errors import DesignError
 from pneutrack.linear import H_eval, plant_ss
-from pneutrack.lti import SS, FrequencyResponse, discretize, step_response
+from pneutrack.lti import SS, FrequencyResponse, LinearSummary, discretize, step_response
 
 __all__ = [
     "ClosedLoop",
     "LoopCheck",
-    "LinearSummary",
     "closed_loop",
     "sampled_closed_loop",
     "closed_loop_check",
@@ -304,40 +303,6 @@ def frequency_response(d: Design, name: str, omega: Array) -> FrequencyResponse:
     eye = np.eye(2)
     T = np.asarray(np.linalg.solve(eye[None] - H @ Cy, H @ Cr), dtype=np.complex128)
     return FrequencyResponse(name, w, C, T)
-
-
-@dataclass(frozen=True)
-class LinearSummary:
-    """Step-response figures of the linear loop with H(s) (:func:`linear_summary`), SI.
-
-    Attributes
-    ----------
-    overshoot_F_pct, overshoot_x_pct : float
-        Overshoot of the unit step response of each channel [%].
-    x_per_F : float
-        Largest |x| response to a unit F_ref step [m/N] (interaction).
-    F_per_x : float
-        Largest |F| response to a unit x_ref step [N/m] (interaction).
-    u_a_per_N, u_b_per_m : float
-        Largest commanded valve voltage per unit step on the same channel's reference,
-        unsaturated [V/N], [V/m]. Above ``u_max`` the valves saturate.
-    u_a_per_m, u_b_per_N : float
-        Largest commanded valve voltage per unit step on the *other* channel's reference
-        (the cross terms) [V/m], [V/N].
-    """
-
-    overshoot_F_pct: float
-    overshoot_x_pct: float
-    x_per_F: float
-    F_per_x: float
-    u_a_per_N: float
-    u_b_per_m: float
-    u_a_per_m: float
-    u_b_per_N: float
-
-    def to_dict(self) -> dict[str, float]:
-        """JSON-ready form."""
-        return {k: float(v) for k, v in self.__dict__.items()}
 
 
 def linear_summary(d: Design, name: str, horizon: float = 3.0) -> LinearSummary:

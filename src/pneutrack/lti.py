@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pneutrack._types import METHODS, Array, CArray
+from pneutrack.codec import Record
 from pneutrack.errors import DesignError
 
 if TYPE_CHECKING:
@@ -36,6 +37,7 @@ __all__ = [
     "TF",
     "SS",
     "FrequencyResponse",
+    "LinearSummary",
     "trim",
     "tf",
     "pmul",
@@ -464,3 +466,36 @@ class FrequencyResponse:
     omega: Array
     C: CArray
     T: CArray
+
+
+@dataclass(frozen=True)
+class LinearSummary(Record):
+    """Unit-step figures of a loop closed with the linear model H(s) (Eq. 11), SI.
+
+    Computed by :func:`pneutrack.loops.linear_summary`; here, below the report, so that the
+    report can read it back from a summary file.
+
+    Attributes
+    ----------
+    overshoot_F_pct, overshoot_x_pct : float
+        Overshoot of the unit step response of each channel [%].
+    x_per_F : float
+        Largest |x| response to a unit F_ref step [m/N] (interaction).
+    F_per_x : float
+        Largest |F| response to a unit x_ref step [N/m] (interaction).
+    u_a_per_N, u_b_per_m : float
+        Largest commanded valve voltage per unit step on the same channel's reference,
+        unsaturated [V/N], [V/m]. Above ``u_max`` the valves saturate.
+    u_a_per_m, u_b_per_N : float
+        Largest commanded valve voltage per unit step on the *other* channel's reference
+        (the cross terms) [V/m], [V/N].
+    """
+
+    overshoot_F_pct: float
+    overshoot_x_pct: float
+    x_per_F: float
+    F_per_x: float
+    u_a_per_N: float
+    u_b_per_m: float
+    u_a_per_m: float
+    u_b_per_N: float

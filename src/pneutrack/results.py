@@ -314,7 +314,7 @@ class TimingStats:
     overruns: int
     missed_deadlines: int
 
-    def to_dict(self) -> dict[str, object]:
+    def to_dict(self) -> JsonDict:
         """JSON-ready form (the manifest's ``timing``)."""
         return {
             "clock": self.clock,
