@@ -11,7 +11,9 @@ def _package(tmp_path: Path) -> Path:
     pkg = tmp_path / "pkg"
     (pkg / "__pycache__").mkdir(parents=True)
     for name in KERNEL_SOURCES:
+        (pkg / name).parent.mkdir(parents=True, exist_ok=True)
         (pkg / name).write_text(f"# {name}\n")
+    (pkg / "plant" / "__pycache__").mkdir()
     return pkg
 
 
@@ -20,6 +22,8 @@ def test_stale_cache_files_are_removed_once_per_source_change(tmp_path: Path) ->
     cached = [
         pkg / "__pycache__" / "sim._loop-1.py311.nbi",
         pkg / "__pycache__" / "sim._loop-1.py311.1.nbc",
+        pkg / "plant" / "__pycache__" / "kernels.plant_step-1.py311.nbi",  # a subpackage's
+        pkg / "plant" / "__pycache__" / "kernels.plant_step-1.py311.1.nbc",
     ]
     for f in cached:
         f.write_bytes(b"x")
@@ -28,7 +32,7 @@ def test_stale_cache_files_are_removed_once_per_source_change(tmp_path: Path) ->
     for f in cached:
         f.write_bytes(b"x")  # numba rebuilds its cache
     assert ensure_fresh(pkg) is False and all(f.exists() for f in cached)
-    (pkg / "plant.py").write_text("# plant.py, edited\n")  # another module's kernel changes
+    (pkg / "plant" / "kernels.py").write_text("# edited\n")  # another module's kernel changes
     assert ensure_fresh(pkg) is True and not any(f.exists() for f in cached)
     (pkg / "__pycache__" / "other.cpython-311.pyc").write_bytes(b"x")
     assert ensure_fresh(pkg) is False

@@ -1,12 +1,13 @@
 """Keep numba's on-disk cache consistent across modules.
 
 numba's cache of a compiled function is keyed on its own source file only. The simulator
-loop (sim.py) inlines the plant (plant.py) and the controller kernel (discrete.py), so an
-edit or upgrade of plant.py alone would leave sim.py's cached loop running the old plant.
+loop (sim.py) inlines the plant (plant/kernels.py, which inlines plant/valves.py and the
+constants of plant/packed.py) and the controller kernel (discrete.py), so an edit or
+upgrade of one of them alone would leave sim.py's cached loop running the old plant.
 On import, this module hashes the kernel sources with the numba version and, if the hash
-differs from the one stamped in the package's ``__pycache__``, deletes the package's numba
-cache files there so they are rebuilt. A read-only installation is left alone (numba then
-caches elsewhere and the same caveat applies).
+differs from the one stamped in the package's ``__pycache__``, deletes the numba cache
+files in every ``__pycache__`` of the package so they are rebuilt. A read-only
+installation is left alone (numba then caches elsewhere and the same caveat applies).
 """
 
 from __future__ import annotations
@@ -14,7 +15,15 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-KERNEL_SOURCES = ("plant.py", "discrete.py", "sim.py")
+# Every source file with compiled code or constants compiled into it, relative to the package.
+KERNEL_SOURCES = (
+    "plant/packed.py",
+    "plant/valves.py",
+    "plant/kernels.py",
+    "plant/calibration.py",
+    "discrete.py",
+    "sim.py",
+)
 _STAMP = "pneutrack-kernels.stamp"
 
 
@@ -38,9 +47,10 @@ def ensure_fresh(package_dir: Path | None = None) -> bool:
         if stamp.exists() and stamp.read_text() == digest:
             return False
         removed = False
-        for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
-            f.unlink(missing_ok=True)
-            removed = True
+        for d in pkg.rglob("__pycache__"):
+            for f in list(d.glob("*.nbi")) + list(d.glob("*.nbc")):
+                f.unlink(missing_ok=True)
+                removed = True
         cache.mkdir(exist_ok=True)
         tmp = cache / f"{_STAMP}.{id(digest)}.tmp"
         tmp.write_text(digest)
