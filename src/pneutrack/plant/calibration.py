@@ -131,24 +131,34 @@ def small_signal_gains(pp: Array, P: Array, u0: Array) -> tuple[Array, Array]:
     Central differences of the rig's port flows at chamber pressures P (4,) and spool
     positions u0 (2,), in the paper's sign convention (Eqs. 7-10: inflow for the cap
     chambers a1, b1, outflow for the rod chambers a2, b2). Order (a1, a2, b1, b2).
+
+    Notes
+    -----
+    Steps: 1e-5 V in u (the flows are linear in u between the kinks at centre and at the
+    dead-band edges, so only round-off matters, ~1e-11 relative) and 1e-5 P in P
+    (round-off ~1e-11, truncation ~6e-11 relative). The former 1e-2 Pa step left ~5e-9
+    relative round-off in k_p, which the fixed point of :func:`calibrated_rig` passed on
+    to C_leak and u0, so that a change of P in its last bit moved them by ~3e-9.
     """
     kq = np.zeros(4)
     kp = np.zeros(4)
+    hu = 1e-5
     for j, c_max in enumerate((pp[I_CA], pp[I_CB])):
         p1, p2, u = P[2 * j], P[2 * j + 1], u0[j]
-        hu, hp = 1e-6, 1e-2
         gp = chamber_flows_rig(u + hu, c_max, p1, p2, pp)
         gm = chamber_flows_rig(u - hu, c_max, p1, p2, pp)
         kq[2 * j] = (gp[0] - gm[0]) / (2 * hu)
         kq[2 * j + 1] = -(gp[1] - gm[1]) / (2 * hu)
+        h1 = 1e-5 * p1
+        h2 = 1e-5 * p2
         kp[2 * j] = -(
-            chamber_flows_rig(u, c_max, p1 + hp, p2, pp)[0]
-            - chamber_flows_rig(u, c_max, p1 - hp, p2, pp)[0]
-        ) / (2 * hp)
+            chamber_flows_rig(u, c_max, p1 + h1, p2, pp)[0]
+            - chamber_flows_rig(u, c_max, p1 - h1, p2, pp)[0]
+        ) / (2 * h1)
         kp[2 * j + 1] = -(
-            chamber_flows_rig(u, c_max, p1, p2 + hp, pp)[1]
-            - chamber_flows_rig(u, c_max, p1, p2 - hp, pp)[1]
-        ) / (2 * hp)
+            chamber_flows_rig(u, c_max, p1, p2 + h2, pp)[1]
+            - chamber_flows_rig(u, c_max, p1, p2 - h2, pp)[1]
+        ) / (2 * h2)
     return kq, kp
 
 
