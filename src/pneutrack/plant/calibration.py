@@ -7,16 +7,16 @@ Paper, Eqs. (7)-(10), Table 1. ISO 6358-1:2013.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from pneutrack.errors import ParameterError
 from pneutrack.params import Rig
-from pneutrack.plant.packed import I_CA, I_CB, RHO0, RIG, T0_ISO, pack_parameters
-from pneutrack.plant.valves import chamber_flows_rig
+from pneutrack.plant.packed import I_CA, I_CB, I_PATM, I_PS, RIG, pack_parameters
+from pneutrack.plant.valves import chamber_flows_rig, flow
 
 __all__ = ["ValveCalibration", "calibrate_valves", "small_signal_gains", "calibrated_rig"]
 
@@ -51,21 +51,29 @@ class ValveCalibration:
     k_q: dict[str, float] = field(default_factory=dict)
 
 
-def _psi(p_from: float, p_to: float, rig: Rig) -> float:
-    """Flow per unit conductance [kg/(s m^3/(s Pa))] (pure-Python twin of ``_flow``)."""
-    v = rig.valve
-    rho = RHO0 * math.sqrt(T0_ISO / rig.paper.T_atm)
-    if p_from < p_to:
-        return -_psi(p_to, p_from, rig)
-    pr = p_to / p_from
-    if pr <= v.b:
-        phi = 1.0
-    elif pr < v.laminar_ratio:
-        phi = math.sqrt(1.0 - ((pr - v.b) / (1.0 - v.b)) ** 2)
-    else:
-        zl = (v.laminar_ratio - v.b) / (1.0 - v.b)
-        phi = math.sqrt(1.0 - zl * zl) * (1.0 - pr) / (1.0 - v.laminar_ratio)
-    return rho * p_from * phi
+@njit(cache=True)
+def _unit_gains(
+    pp: Array, P1: float, P2: float
+) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
+    """Per unit conductance: psi(P_s, P1), psi(P1, P_atm), psi(P_s, P2), psi(P2, P_atm)
+    [kg/s per m^3/(s Pa)] and the leakage's k_p(P1), k_p(P2) (central differences)."""
+    ps = pp[I_PS]
+    pa = pp[I_PATM]
+    kp = np.empty(2)
+    for i, P in enumerate((P1, P2)):
+        h = 1e-3 * P
+        kp[i] = -(
+            (flow(1.0, ps, P + h, pp) - flow(1.0, P + h, pa, pp))
+            - (flow(1.0, ps, P - h, pp) - flow(1.0, P - h, pa, pp))
+        ) / (2 * h)
+    return (
+        flow(1.0, ps, P1, pp),
+        flow(1.0, P1, pa, pp),
+        flow(1.0, ps, P2, pp),
+        flow(1.0, P2, pa, pp),
+        kp[0],
+        kp[1],
+    )
 
 
 def calibrate_valves(
@@ -76,42 +84,39 @@ def calibrate_valves(
     The gains are evaluated at chamber pressures ``P_cap`` and ``P_rod`` (default Table 1's
     P10 and P20); :func:`calibrated_rig` iterates with the rig's own equilibrium pressures.
 
+    Raises
+    ------
+    ParameterError
+        The centre leakage gives no flow-pressure coefficient.
+
     Notes
     -----
     At centre the flow into a chamber at pressure P changes with the command at one rate
     for u > 0 and another for u < 0: supply->cap and rod->exhaust open for u > 0,
     cap->exhaust and supply->rod for u < 0. Per volt of command,
-    ``g_sup(P) = psi(P_s, P) / (u_max - dead_band)`` and ``g_exh(P) = psi(P, P_atm) / (...)``.
-    C_a is chosen so that the mean of the four one-sided gains of valve a at (P10, P20)
-    equals k_qa (likewise b); a central-difference linearization sees, for each chamber,
-    the mean of its two one-sided gains. The centre leakage C_leak makes the mean
-    flow-pressure coefficient at P10 and P20 equal k_p0:
-    ``k_p(P) = C_leak (-d psi(P_s, P)/dP + d psi(P, P_atm)/dP)``.
+    ``g_sup(P) = psi(P_s, P) / (u_max - dead_band)`` and ``g_exh(P) = psi(P, P_atm) / (...)``
+    with ``psi(P_up, P_down)`` the ISO 6358 flow per unit conductance
+    (:func:`pneutrack.plant.valves.flow` with c = 1). C_a is chosen so that the mean of the
+    four one-sided gains of valve a at (P10, P20) equals k_qa (likewise b); a
+    central-difference linearization sees, for each chamber, the mean of its two one-sided
+    gains. The centre leakage C_leak makes the mean flow-pressure coefficient at P10 and
+    P20 equal k_p0: ``k_p(P) = C_leak (-d psi(P_s, P)/dP + d psi(P, P_atm)/dP)``.
     """
     p = rig.paper
-    s = rig.supply
     P1 = p.P10 if P_cap is None else P_cap
     P2 = p.P20 if P_rod is None else P_rod
     span = rig.valve.u_max - rig.valve.dead_band
-    ps, pa = s.P_s, s.P_atm
+    sc, ce, sr, re, kp1, kp2 = _unit_gains(pack_parameters(rig, RIG), P1, P2)
     g = {
-        "supply->cap": _psi(ps, P1, rig) / span,
-        "cap->exhaust": _psi(P1, pa, rig) / span,
-        "supply->rod": _psi(ps, P2, rig) / span,
-        "rod->exhaust": _psi(P2, pa, rig) / span,
+        "supply->cap": sc / span,
+        "cap->exhaust": ce / span,
+        "supply->rod": sr / span,
+        "rod->exhaust": re / span,
     }
     mean_g = sum(g.values()) / 4.0
     C_a = p.k_qa / mean_g
     C_b = p.k_qb / mean_g
-
-    def kp_unit(P: float) -> float:
-        h = 1e-3 * P
-        return -(
-            (_psi(ps, P + h, rig) - _psi(P + h, pa, rig))
-            - (_psi(ps, P - h, rig) - _psi(P - h, pa, rig))
-        ) / (2 * h)
-
-    kp_mean = 0.5 * (kp_unit(P1) + kp_unit(P2))
+    kp_mean = 0.5 * (kp1 + kp2)
     if not kp_mean > 0:
         raise ParameterError(
             "valve calibration: the centre leakage gives no flow-pressure coefficient"
@@ -121,7 +126,7 @@ def calibrate_valves(
         "a": {k: C_a * val for k, val in g.items()},
         "b": {k: C_b * val for k, val in g.items()},
     }
-    kp = {"cap": C_leak * kp_unit(P1), "rod": C_leak * kp_unit(P2)}
+    kp = {"cap": C_leak * kp1, "rod": C_leak * kp2}
     return ValveCalibration(C_a=C_a, C_b=C_b, C_leak=C_leak, port_gains=gains, k_p=kp)
 
 
