@@ -41,3 +41,16 @@ def test_stale_cache_files_are_removed_once_per_source_change(tmp_path: Path) ->
 
 def test_read_only_or_missing_sources_are_left_alone(tmp_path: Path) -> None:
     assert ensure_fresh(tmp_path / "nowhere") is False
+
+
+def test_every_module_with_compiled_code_is_hashed() -> None:
+    """numba caches a caller with its callees compiled in, keyed on the caller's file only:
+    a module with kernels missing from KERNEL_SOURCES would leave stale callers cached."""
+    import pneutrack
+
+    pkg = Path(pneutrack.__file__).parent
+    compiled = {
+        f.relative_to(pkg).as_posix() for f in pkg.rglob("*.py") if "@njit" in f.read_text()
+    }
+    assert compiled, "no compiled modules found"
+    assert compiled <= set(KERNEL_SOURCES), compiled - set(KERNEL_SOURCES)

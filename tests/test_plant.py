@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pneutrack.params import Rig
+from pneutrack.errors import ParameterError
+from pneutrack.params import Rig, load_rig
 from pneutrack.plant import (
     I_CLEAK,
     I_KP0,
@@ -17,7 +21,28 @@ from pneutrack.plant import (
     Plant,
     make_plant,
     plant_step,
+    rhs,
+    state_derivative,
 )
+from pneutrack.plant.equilibrium import EQ_BEYOND_UMAX, EQ_OK, equilibrium_rig, residual
+from pneutrack.plant.packed import I_BCRIT, I_CA, I_LAM, I_RHO, I_UMAX
+from pneutrack.plant.valves import flow
+
+
+@st.composite
+def valid_rigs(draw: st.DrawFn) -> Rig:
+    """Rigs around Table 1: valve gains and k_p0 x0.6-1.6, P10, P20 a few %, P_s 4.5-6.5 bar."""
+    p = Rig().paper
+    return Rig().with_overrides(
+        paper={
+            "k_qa": p.k_qa * draw(st.floats(0.6, 1.6)),
+            "k_qb": p.k_qb * draw(st.floats(0.6, 1.6)),
+            "k_p0": p.k_p0 * draw(st.floats(0.6, 1.6)),
+            "P10": p.P10 * draw(st.floats(0.9, 1.05)),
+            "P20": p.P20 * draw(st.floats(0.95, 1.05)),
+        },
+        supply={"P_s": draw(st.floats(4.5e5, 6.5e5))},
+    )
 
 
 def _volumes(rig: Rig, x: np.ndarray) -> np.ndarray:
@@ -153,30 +178,10 @@ def test_unknown_plant_is_refused(rig: Rig) -> None:
 
 
 @settings(max_examples=20, deadline=None, derandomize=True)
-@given(
-    kqa=st.floats(0.6, 1.6),
-    kqb=st.floats(0.6, 1.6),
-    kp0=st.floats(0.6, 1.6),
-    p10=st.floats(0.9, 1.05),
-    p20=st.floats(0.95, 1.05),
-    ps=st.floats(4.5e5, 6.5e5),
-)
-def test_rig_calibration_holds_over_random_valid_rigs(
-    kqa: float, kqb: float, kp0: float, p10: float, p20: float, ps: float
-) -> None:
+@given(rig=valid_rigs())
+def test_rig_calibration_holds_over_random_valid_rigs(rig: Rig) -> None:
     """Property: for any such rig the equilibrium exists and every chamber's k_q, k_p0 is
     within 10 % of the rig file's (the means exactly)."""
-    p = Rig().paper
-    rig = Rig().with_overrides(
-        paper={
-            "k_qa": p.k_qa * kqa,
-            "k_qb": p.k_qb * kqb,
-            "k_p0": p.k_p0 * kp0,
-            "P10": p.P10 * p10,
-            "P20": p.P20 * p20,
-        },
-        supply={"P_s": ps},
-    )
     plant = make_plant(rig, "rig")
     cal = plant.calibration
     assert cal is not None
@@ -185,3 +190,131 @@ def test_rig_calibration_holds_over_random_valid_rigs(
         assert abs(cal.k_q[ch] / ref - 1) < 0.10
         assert abs(cal.k_p[ch] / q.k_p0 - 1) < 0.10
     np.testing.assert_allclose(plant.force(plant.equilibrium.X), q.F0, rtol=0, atol=1e-8)
+
+
+def _assert_same_calibration(new: Plant, ref: Plant) -> None:
+    a, b = new.calibration, ref.calibration
+    assert a is not None and b is not None
+    for name in ("C_a", "C_b", "C_leak"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=1e-10, atol=0)
+    for name in ("k_q", "k_p"):
+        np.testing.assert_allclose(
+            list(getattr(a, name).values()), list(getattr(b, name).values()), rtol=1e-10, atol=0
+        )
+    np.testing.assert_allclose(new.equilibrium.X, ref.equilibrium.X, rtol=1e-10, atol=0)
+    np.testing.assert_allclose(new.equilibrium.u0, ref.equilibrium.u0, rtol=1e-10, atol=0)
+    np.testing.assert_allclose(new.pp, ref.pp, rtol=1e-10, atol=0)
+
+
+def test_compiled_calibration_equals_the_fsolve_reference_for_table_1() -> None:
+    """Reference: the former calibration, scipy's fsolve (MINPACK hybrd) on each cylinder's
+    equilibrium inside the same fixed point, run now (pneutrack.plant.reference)."""
+    from pneutrack.plant.reference import make_plant_fsolve
+
+    rig = load_rig(None)
+    _assert_same_calibration(make_plant(rig, "rig"), make_plant_fsolve(rig))
+
+
+@settings(max_examples=20, deadline=None, derandomize=True)
+@given(rig=valid_rigs())
+def test_compiled_calibration_equals_the_fsolve_reference_over_random_rigs(rig: Rig) -> None:
+    from pneutrack.plant.reference import make_plant_fsolve
+
+    _assert_same_calibration(make_plant(rig, "rig"), make_plant_fsolve(rig))
+
+
+@pytest.mark.parametrize("overrides", [{"valve": {"dead_band": 0.2}}, {"paper": {"F0": 400.0}}])
+def test_compiled_calibration_equals_the_fsolve_reference_off_centre(overrides: dict) -> None:
+    """Equilibria outside a dead band (the centre start fails, u = -(d + 0.01) V converges)
+    and away from centre (F0 != 0)."""
+    from pneutrack.plant.reference import make_plant_fsolve
+
+    rig = Rig().with_overrides(**overrides)
+    _assert_same_calibration(make_plant(rig, "rig"), make_plant_fsolve(rig))
+
+
+def test_newton_equilibrium_is_converged_to_round_off(rig_plant: Plant, rig: Rig) -> None:
+    """Each cylinder's scaled residual (flows / (k_p0 1e5 Pa), force / 100 N) at the
+    equilibrium is at round-off, far below the 1e-9 acceptance threshold."""
+    X, u0, pp = rig_plant.equilibrium.X, rig_plant.equilibrium.u0, rig_plant.pp
+    r = np.zeros(3)
+    for j in range(2):
+        z = np.array([X[2 + 2 * j] / 1e5, X[3 + 2 * j] / 1e5, u0[j] / 1e-3])
+        assert residual(pp, pp[I_CA + j], rig.paper.F0, z, r) < 1e-14
+
+
+def test_no_equilibrium_is_refused_with_the_operating_point_in_the_message() -> None:
+    # 999 N needs ~500 N per cylinder, more than A1 P_s - A2 P_atm = 502 N allows with
+    # any valve opening below saturation: no start point converges.
+    rig = Rig().with_overrides(paper={"F0": 999.0})
+    with pytest.raises(
+        ParameterError, match=r"virtual rig: no equilibrium holds x0 = 0.143 m, F0 = 999.0 N"
+    ):
+        make_plant(rig, "rig")
+
+
+def test_an_equilibrium_beyond_u_max_is_reported(rig_plant: Plant, rig: Rig) -> None:
+    """Status EQ_BEYOND_UMAX with the command found, when |u0| >= u_max (here a limit
+    below Table 1's holding command of about -27 mV)."""
+    pp = rig_plant.pp.copy()
+    P, u0, info = np.zeros(4), np.zeros(2), np.zeros(2)
+    assert equilibrium_rig(pp, rig.paper.F0, P, u0, info) == EQ_OK
+    pp[I_UMAX] = 0.02
+    assert equilibrium_rig(pp, rig.paper.F0, P, u0, info) == EQ_BEYOND_UMAX
+    assert info[0] == 0
+    np.testing.assert_allclose(info[1], rig_plant.equilibrium.u0[0], rtol=1e-12, atol=0)
+
+
+def test_iso_6358_flow_law_by_hand(rig_plant: Plant) -> None:
+    """G = C rho0 P_up phi(P_down / P_up): choked, subsonic, laminar, reversed."""
+    pp = rig_plant.pp
+    b, rl, rho, c = pp[I_BCRIT], pp[I_LAM], pp[I_RHO], 1e-8
+    P_up = 5e5
+    np.testing.assert_allclose(flow(c, P_up, 1e5, pp), c * rho * P_up, rtol=1e-15, atol=0)
+    pr = 0.6
+    phi = np.sqrt(1 - ((pr - b) / (1 - b)) ** 2)
+    np.testing.assert_allclose(flow(c, P_up, pr * P_up, pp), c * rho * P_up * phi, rtol=1e-15)
+    # Continuous at the laminar ratio, linear in (1 - pr) above it, zero at equal pressures.
+    below = flow(c, P_up, (rl - 1e-12) * P_up, pp)
+    above = flow(c, P_up, (rl + 1e-12) * P_up, pp)
+    np.testing.assert_allclose(below, above, rtol=1e-9, atol=0)
+    half = flow(c, P_up, (1 - 0.5 * (1 - rl)) * P_up, pp)
+    np.testing.assert_allclose(half, 0.5 * flow(c, P_up, rl * P_up, pp), rtol=1e-12, atol=0)
+    assert flow(c, P_up, P_up, pp) == 0.0
+    assert flow(c, 3e5, 4e5, pp) == -flow(c, 4e5, 3e5, pp)
+
+
+def test_friction_sign_is_an_argument(rig: Rig) -> None:
+    """Eq. (5): M dv/dt = (F_b - F_a) - B v - F_c s for the sign s the caller passes; rhs in
+    mode 0 passes sgn(v); stuck freezes x and v and evaluates Eqs. (1)-(4) at v = 0."""
+    plant = make_plant(rig, "paper")
+    p = rig.paper
+    X = plant.equilibrium.X.copy()
+    X[1] = 0.01
+    u = np.zeros(2)
+    dp, dm, d0, ds = (np.zeros(NX) for _ in range(4))
+    state_derivative(plant.kind, plant.pp, X, u, False, 1.0, dp)
+    state_derivative(plant.kind, plant.pp, X, u, False, -1.0, dm)
+    np.testing.assert_allclose((dm[1] - dp[1]) * p.M, 2 * p.F_c, rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(dp[2:], dm[2:])
+    rhs(plant.kind, plant.pp, X, u, 0, d0)
+    np.testing.assert_array_equal(d0, dp)
+    rhs(plant.kind, plant.pp, X, u, 1, ds)
+    X0 = X.copy()
+    X0[1] = 0.0
+    state_derivative(plant.kind, plant.pp, X0, u, False, 0.0, d0)
+    assert ds[0] == 0.0 and ds[1] == 0.0
+    np.testing.assert_array_equal(ds[2:], d0[2:])
+
+
+def test_the_rig_plant_needs_no_scipy_optimize() -> None:
+    """Contract: building the rig plant is compiled code only (numba itself imports scipy's
+    top-level package and scipy.linalg for its own BLAS check, so only optimize is checked)."""
+    code = (
+        "import sys; from pneutrack.params import Rig; from pneutrack.plant import make_plant\n"
+        "make_plant(Rig(), 'rig'); print('scipy.optimize' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
+    assert out.stdout.strip() == "False"

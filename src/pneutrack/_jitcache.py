@@ -20,6 +20,7 @@ KERNEL_SOURCES = (
     "plant/packed.py",
     "plant/valves.py",
     "plant/kernels.py",
+    "plant/equilibrium.py",
     "plant/calibration.py",
     "discrete.py",
     "sim.py",

@@ -22,7 +22,9 @@ One home per equation:
 ``packed``                 the packed parameter vector the compiled kernels read
 ``valves``                 Eqs. (7)-(10), ISO 6358 orifices, spool dynamics (compiled)
 ``kernels``                Eqs. (1)-(6), friction, RK4, the stick-slip step (compiled)
-``calibration``            the rig's valve calibration and the equilibria holding (x0, F0)
+``equilibrium``            equilibria holding (x0, F0): closed form, compiled Newton
+``calibration``            the rig's valve calibration (compiled fixed point)
+``reference``              the former fsolve calibration, for verification only
 =========================  ==================================================================
 
 References
@@ -44,9 +46,9 @@ from pneutrack.plant.calibration import (
     ValveCalibration,
     calibrate_valves,
     calibrated_rig,
-    equilibrium_paper,
     small_signal_gains,
 )
+from pneutrack.plant.equilibrium import equilibrium_paper
 from pneutrack.plant.kernels import force, plant_step, rhs, state_derivative
 from pneutrack.plant.packed import I_CLEAK as I_CLEAK
 from pneutrack.plant.packed import I_KP0 as I_KP0

@@ -1,4 +1,11 @@
-"""The virtual rig's valve calibration and the equilibria of both plants.
+"""The virtual rig's valve calibration: conductances that reproduce Table 1's k_qa, k_qb, k_p0.
+
+The rig's valves are ISO 6358 orifices (:mod:`pneutrack.plant.valves`); the paper gives
+only their linearization, Eqs. (7)-(10). :func:`calibrate_valves` chooses the main-orifice
+conductances C_a, C_b and the centre leakage C_leak from the one-sided port gains at given
+chamber pressures; :func:`calibrated_rig` then iterates to the fixed point at which the
+small-signal gains seen at the rig's own equilibrium (:mod:`pneutrack.plant.equilibrium`)
+equal Table 1's exactly. The iteration is compiled, so a new rig costs well under 1 ms.
 
 References
 ----------
@@ -15,12 +22,28 @@ from numpy.typing import NDArray
 
 from pneutrack.errors import ParameterError
 from pneutrack.params import Rig
-from pneutrack.plant.packed import I_CA, I_CB, I_PATM, I_PS, RIG, pack_parameters
+from pneutrack.plant.equilibrium import EQ_BEYOND_UMAX, EQ_NONE, EQ_OK, TOL, equilibrium_rig
+from pneutrack.plant.packed import (
+    I_CA,
+    I_CB,
+    I_CLEAK,
+    I_KP0,
+    I_KQA,
+    I_KQB,
+    I_PATM,
+    I_PS,
+    RIG,
+    pack_parameters,
+)
 from pneutrack.plant.valves import chamber_flows_rig, flow
 
 __all__ = ["ValveCalibration", "calibrate_valves", "small_signal_gains", "calibrated_rig"]
 
 Array = NDArray[np.float64]
+
+FP_NOT_CONVERGED = 3  # status of :func:`_fixed_point` besides those of equilibrium_rig
+_PASSES = 20
+_FP_TOL = 1e-7  # the fixed point stops when every gain is within this of Table 1's
 
 
 @dataclass(frozen=True)
@@ -130,7 +153,8 @@ def calibrate_valves(
     return ValveCalibration(C_a=C_a, C_b=C_b, C_leak=C_leak, port_gains=gains, k_p=kp)
 
 
-def small_signal_gains(pp: Array, P: Array, u0: Array) -> tuple[Array, Array]:
+@njit(cache=True)
+def small_signal_gains(pp: Array, P: Array, u0: Array) -> tuple[Array, Array]:  # pragma: no cover
     """Flow gains k_q [(kg/s)/V] and flow-pressure coefficients k_p [(kg/s)/Pa] per chamber.
 
     Central differences of the rig's port flows at chamber pressures P (4,) and spool
@@ -148,7 +172,8 @@ def small_signal_gains(pp: Array, P: Array, u0: Array) -> tuple[Array, Array]:
     kq = np.zeros(4)
     kp = np.zeros(4)
     hu = 1e-5
-    for j, c_max in enumerate((pp[I_CA], pp[I_CB])):
+    for j in range(2):
+        c_max = pp[I_CA + j]
         p1, p2, u = P[2 * j], P[2 * j + 1], u0[j]
         gp = chamber_flows_rig(u + hu, c_max, p1, p2, pp)
         gm = chamber_flows_rig(u - hu, c_max, p1, p2, pp)
@@ -167,37 +192,51 @@ def small_signal_gains(pp: Array, P: Array, u0: Array) -> tuple[Array, Array]:
     return kq, kp
 
 
-def calibrated_rig(rig: Rig) -> tuple[ValveCalibration, Array, Array, Array]:
-    """Calibrate the rig's conductances at its own equilibrium (fixed-point iteration).
+@njit(cache=True)
+def _fixed_point(
+    pp: Array, F0: float, C: Array, P: Array, u0: Array, kq: Array, kp: Array, info: Array
+) -> int:  # pragma: no cover - compiled
+    """The fixed point of :func:`calibrated_rig`: C (3,) in/out, the rest out.
 
-    Start from :func:`calibrate_valves` at Table 1's pressures; then, at the equilibrium
-    that holds (x0, F0), rescale C_a, C_b and C_leak so that the mean small-signal gains
-    seen there equal k_qa, k_qb and k_p0 exactly. The equilibrium moves little with the
-    conductances, so a few passes converge (the residual is checked).
+    Returns ``EQ_OK``, a failure status of :func:`equilibrium_rig`, or ``FP_NOT_CONVERGED``.
     """
-    p = rig.paper
-    cal = calibrate_valves(rig)
-    C_a, C_b, C_leak = cal.C_a, cal.C_b, cal.C_leak
-    for _ in range(20):
-        pp = pack_parameters(rig, RIG, C_a, C_b, C_leak)
-        P, u0 = _equilibrium_rig(rig, pp)
-        kq, kp = small_signal_gains(pp, P, u0)
-        fa = p.k_qa / kq[:2].mean()
-        fb = p.k_qb / kq[2:].mean()
-        fl = p.k_p0 / kp.mean()
-        if max(abs(fa - 1), abs(fb - 1), abs(fl - 1)) < 1e-7:
-            break
-        C_a, C_b, C_leak = C_a * fa, C_b * fb, C_leak * fl
-    else:
-        raise ParameterError(
-            "virtual rig: valve calibration did not converge; check [supply] and [valve]"
-        )
+    for _ in range(_PASSES):
+        pp[I_CA] = C[0]
+        pp[I_CB] = C[1]
+        pp[I_CLEAK] = C[2]
+        status = equilibrium_rig(pp, F0, P, u0, info)
+        if status != EQ_OK:
+            return status
+        gq, gp = small_signal_gains(pp, P, u0)
+        kq[:] = gq
+        kp[:] = gp
+        fa = pp[I_KQA] / ((kq[0] + kq[1]) / 2.0)
+        fb = pp[I_KQB] / ((kq[2] + kq[3]) / 2.0)
+        fl = pp[I_KP0] / ((kp[0] + kp[1] + kp[2] + kp[3]) / 4.0)
+        if max(abs(fa - 1), abs(fb - 1), abs(fl - 1)) < _FP_TOL:
+            return EQ_OK
+        C[0] *= fa
+        C[1] *= fb
+        C[2] *= fl
+    return FP_NOT_CONVERGED
+
+
+def calibration_result(
+    rig: Rig, C: Array | tuple[float, float, float], P: Array, kq: Array, kp: Array
+) -> ValveCalibration:
+    """The :class:`ValveCalibration` of converged conductances C = (C_a, C_b, C_leak).
+
+    Port gains are those of :func:`calibrate_valves` at the mean cap and rod pressures of
+    the equilibrium P (4,), rescaled to C_a and C_b; k_q and k_p are the small-signal
+    gains kq, kp (4,) there.
+    """
+    C_a, C_b, C_leak = (float(c) for c in C)
     final = calibrate_valves(rig, 0.5 * (P[0] + P[2]), 0.5 * (P[1] + P[3]))
     names = ("a1", "a2", "b1", "b2")
-    cal = ValveCalibration(
-        C_a=float(C_a),
-        C_b=float(C_b),
-        C_leak=float(C_leak),
+    return ValveCalibration(
+        C_a=C_a,
+        C_b=C_b,
+        C_leak=C_leak,
         port_gains={
             "a": {k: v * C_a / final.C_a for k, v in final.port_gains["a"].items()},
             "b": {k: v * C_b / final.C_b for k, v in final.port_gains["b"].items()},
@@ -205,63 +244,58 @@ def calibrated_rig(rig: Rig) -> tuple[ValveCalibration, Array, Array, Array]:
         k_p={n: float(v) for n, v in zip(names, kp, strict=True)},
         k_q={n: float(v) for n, v in zip(names, kq, strict=True)},
     )
-    return cal, pp, P, u0
 
 
-def equilibrium_paper(rig: Rig) -> tuple[Array, Array]:
-    """Closed form: G = 0 in every chamber and F_a = F_b = F0 / 2 (Eqs. 5-10 at rest).
+def calibrated_rig(rig: Rig) -> tuple[ValveCalibration, Array, Array, Array]:
+    """Calibrate the rig's conductances at its own equilibrium (fixed-point iteration).
 
-    With u_a held, G_a1 = G_a2 = 0 gives P_a1 = P10 + d, P_a2 = P20 - d, d = k_qa u_a / k_p0;
-    A1 P_a1 - A2 P_a2 = F0/2 then gives d = (F0/2 - A1 P10 + A2 P20) / (A1 + A2).
+    Returns
+    -------
+    cal : ValveCalibration
+    pp : ndarray (NPP,)
+        Packed parameters with the calibrated conductances.
+    P : ndarray (4,)
+        Equilibrium pressures P_a1, P_a2, P_b1, P_b2 [Pa].
+    u0 : ndarray (2,)
+        Holding commands [V].
+
+    Raises
+    ------
+    ParameterError
+        No equilibrium holds (x0, F0), it needs |u| >= u_max, or the iteration does not
+        converge in 20 passes.
+
+    Notes
+    -----
+    Start from :func:`calibrate_valves` at Table 1's pressures; then, at the equilibrium
+    that holds (x0, F0), rescale C_a, C_b and C_leak so that the mean small-signal gains
+    seen there equal k_qa, k_qb and k_p0 exactly::
+
+        C_a <- C_a k_qa / mean(k_q,a1, k_q,a2)      C_b likewise
+        C_leak <- C_leak k_p0 / mean(k_p,a1, k_p,a2, k_p,b1, k_p,b2)
+
+    until every factor is within 1e-7 of 1. The equilibrium moves little with the
+    conductances, so a few passes converge.
     """
     p = rig.paper
-    d = (0.5 * p.F0 - p.A1 * p.P10 + p.A2 * p.P20) / (p.A1 + p.A2)
-    P = np.array([p.P10 + d, p.P20 - d, p.P10 + d, p.P20 - d])
-    u0 = np.array([d * p.k_p0 / p.k_qa, d * p.k_p0 / p.k_qb])
-    return P, u0
-
-
-_SCALE = np.array([1e5, 1e5, 1e-3])  # unknowns of the rig equilibrium: P_1, P_2 [Pa], u [V]
-
-
-def _equilibrium_rig(rig: Rig, pp: Array) -> tuple[Array, Array]:
-    """Solve, per cylinder, G_1 = G_2 = 0 and A1 P_1 - A2 P_2 = F0/2 for (P_1, P_2, u)."""
-    from scipy.optimize import fsolve
-
-    p = rig.paper
-    P = np.zeros(4)
-    u0 = np.zeros(2)
-    for j, c_max in enumerate((pp[I_CA], pp[I_CB])):
-
-        def eqs(z: Array, c_max: float = c_max) -> Array:
-            p1, p2, u = z * _SCALE
-            g1, g2 = chamber_flows_rig(u, c_max, p1, p2, pp)
-            return np.array(
-                [
-                    g1 / (p.k_p0 * 1e5),
-                    g2 / (p.k_p0 * 1e5),
-                    (p.A1 * p1 - p.A2 * p2 - 0.5 * p.F0) / 100.0,
-                ]
-            )
-
-        # Start at centre, then just outside the dead band on either side (inside it the
-        # command has no effect and the Jacobian is singular).
+    start = calibrate_valves(rig)
+    C = np.array([start.C_a, start.C_b, start.C_leak])
+    pp = pack_parameters(rig, RIG)
+    P, u0, kq, kp, info = np.zeros(4), np.zeros(2), np.zeros(4), np.zeros(4), np.zeros(2)
+    status = _fixed_point(pp, p.F0, C, P, u0, kq, kp, info)
+    if status == EQ_NONE:
         edge = rig.valve.dead_band + 0.01
-        for u_start in (0.0, -edge, edge):
-            z0 = np.array([p.P10, p.P20, u_start]) / _SCALE
-            sol, info, ier, msg = fsolve(eqs, z0, full_output=True, xtol=1e-13)
-            if ier == 1 and np.max(np.abs(eqs(sol))) <= 1e-9:
-                break
-        if ier != 1 or np.max(np.abs(eqs(sol))) > 1e-9:
-            raise ParameterError(
-                f"virtual rig: no equilibrium holds x0 = {p.x0} m, F0 = {p.F0} N ({msg.strip()}); "
-                "check [supply] P_s and [paper] P10, P20"
-            )
-        p1, p2, u = sol * _SCALE
-        if abs(u) >= rig.valve.u_max:
-            raise ParameterError(
-                f"virtual rig: holding F0 = {p.F0} N needs u = {u:.3g} V beyond u_max"
-            )
-        P[2 * j], P[2 * j + 1] = p1, p2
-        u0[j] = u
-    return P, u0
+        raise ParameterError(
+            f"virtual rig: no equilibrium holds x0 = {p.x0} m, F0 = {p.F0} N (valve "
+            f"{'ab'[int(info[0])]}: Newton from u = 0, -{edge:g}, +{edge:g} V reached a "
+            f"residual of {info[1]:.2g} > {TOL:g}); check [supply] P_s and [paper] P10, P20"
+        )
+    if status == EQ_BEYOND_UMAX:
+        raise ParameterError(
+            f"virtual rig: holding F0 = {p.F0} N needs u = {info[1]:.3g} V beyond u_max"
+        )
+    if status != EQ_OK:
+        raise ParameterError(
+            "virtual rig: valve calibration did not converge; check [supply] and [valve]"
+        )
+    return calibration_result(rig, C, P, kq, kp), pp, P, u0
