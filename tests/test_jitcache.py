@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 from pneutrack._jitcache import KERNEL_SOURCES, ensure_fresh
@@ -34,9 +36,12 @@ def test_stale_cache_files_are_removed_once_per_source_change(tmp_path: Path) ->
     assert ensure_fresh(pkg) is False and all(f.exists() for f in cached)
     (pkg / "plant" / "kernels.py").write_text("# edited\n")  # another module's kernel changes
     assert ensure_fresh(pkg) is True and not any(f.exists() for f in cached)
-    (pkg / "__pycache__" / "other.cpython-311.pyc").write_bytes(b"x")
-    assert ensure_fresh(pkg) is False
-    assert (pkg / "__pycache__" / "other.cpython-311.pyc").exists()
+    pyc = [pkg / "__pycache__" / "other.cpython-311.pyc", pkg / "plant" / "__pycache__" / "x.pyc"]
+    for f in pyc:
+        f.write_bytes(b"x")
+    (pkg / "plant" / "valves.py").write_text("# edited\n")
+    assert ensure_fresh(pkg) is False  # nothing numba cached since: nothing to remove
+    assert all(f.exists() for f in pyc)  # bytecode is not numba's
 
 
 def test_read_only_or_missing_sources_are_left_alone(tmp_path: Path) -> None:
@@ -54,3 +59,18 @@ def test_every_module_with_compiled_code_is_hashed() -> None:
     }
     assert compiled, "no compiled modules found"
     assert compiled <= set(KERNEL_SOURCES), compiled - set(KERNEL_SOURCES)
+
+
+def test_numba_version_is_read_without_importing_numba_or_metadata() -> None:
+    """The guard runs on ``import pneutrack``: it reads numba's version from its version
+    file, the same string numba and its distribution metadata report."""
+    code = (
+        "import sys, pneutrack\n"
+        "from pneutrack._jitcache import numba_version\n"
+        "v = numba_version()\n"
+        "print('numba' in sys.modules, 'importlib.metadata' in sys.modules)\n"
+        "import numba; from importlib.metadata import version\n"
+        "print(v == numba.__version__ == version('numba') == numba_version())\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.stdout.split() == ["False", "False", "True"], r.stderr
