@@ -64,7 +64,6 @@ def solve_ivp_run(rig, plant, ctrl, refs, seed: int) -> float:  # type: ignore[n
         ua = np.array([dac(u[0], sm.vector), dac(u[1], sm.vector)])
 
         def f(t: float, Xs: np.ndarray, ua: np.ndarray = ua) -> np.ndarray:
-            dX[0] = 0.0
             rhs(plant.kind, plant.pp, Xs, ua, 0, dX)
             return dX.copy()
 
