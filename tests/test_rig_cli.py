@@ -129,7 +129,7 @@ def test_ctrl_c_leaves_valves_centred_and_log_readable(tmp_path: Path) -> None:
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.wait()
+            proc.communicate(timeout=30)  # reaps the child and closes its pipes
     assert proc.returncode == 130, err
     man = read_json(out / "manifest.json")
     assert man["status"] == "interrupted"

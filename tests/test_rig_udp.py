@@ -49,6 +49,8 @@ def server_cmd(*args: str) -> list[str]:
 
 
 class Server:
+    """``pneutrack rig-server --port 0 ARGS`` in a child process, on an ephemeral port."""
+
     def __init__(self, *args: str) -> None:
         self.proc = subprocess.Popen(
             server_cmd("--port", "0", *args),
@@ -64,13 +66,14 @@ class Server:
         self.port = int(line.rsplit(":", 1)[1])
 
     def stop(self) -> None:
+        """SIGINT, then SIGKILL after 5 s; communicate() also closes the pipes."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=5)
+        try:
+            self.proc.communicate(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.communicate(timeout=5)
 
 
 @pytest.fixture()
