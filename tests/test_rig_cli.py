@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import select
 import signal
 import subprocess
 import sys
@@ -153,7 +154,11 @@ def test_run_against_rig_server_process(tmp_path: Path) -> None:
     )
     try:
         assert srv.stdout is not None
-        url = srv.stdout.readline().strip().rsplit(" ", 1)[1]
+        # Bounded: fail in 30 s rather than block on a server that never prints its address.
+        ready, _, _ = select.select([srv.stdout], [], [], 30.0)
+        line = srv.stdout.readline() if ready else ""
+        assert "listening on udp://" in line, f"rig server did not start: {line!r}"
+        url = line.strip().rsplit(" ", 1)[1]
         out = tmp_path / "run"
         p = subprocess.run(
             cmd("run", "--backend", url + "?timeout=0.2", "--scenario", "fig8a", "--fast",
@@ -169,7 +174,11 @@ def test_run_against_rig_server_process(tmp_path: Path) -> None:
         )
     finally:
         srv.send_signal(signal.SIGINT)
-        srv.communicate(timeout=10)
+        try:
+            srv.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            srv.kill()
+            srv.communicate(timeout=10)
     assert srv.returncode == 0
 
 

@@ -4,6 +4,7 @@ against a rig server in a second process (loopback, every wait bounded by a time
 from __future__ import annotations
 
 import os
+import select
 import signal
 import socket
 import subprocess
@@ -59,10 +60,14 @@ class Server:
             text=True,
         )
         assert self.proc.stdout is not None
-        line = self.proc.stdout.readline()  # bounded: the fixture's timeout kills a hung one
-        assert "listening on udp://" in line, line + (
-            self.proc.stderr.read() if self.proc.stderr else ""
-        )
+        # Bounded: a server that hangs before printing its address fails the test in 30 s
+        # instead of blocking readline() forever (no pipe data is buffered before select).
+        ready, _, _ = select.select([self.proc.stdout], [], [], 30.0)
+        line = self.proc.stdout.readline() if ready else ""
+        if "listening on udp://" not in line:
+            self.proc.kill()
+            _, err = self.proc.communicate(timeout=5)
+            pytest.fail(f"rig server did not start: {line!r}\n{err}")
         self.port = int(line.rsplit(":", 1)[1])
 
     def stop(self) -> None:
@@ -358,20 +363,22 @@ def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
 
 def test_lossy_link_is_counted_and_the_loop_stays_stable() -> None:
     """5 % loss each way plus corruption, duplication and reordering, through a proxy."""
+    rig = Rig().with_overrides(safety=NO_LIMIT)
+    plant = make_plant(rig, "rig")
+    ctrl = build_controller(rig, "proposed")
+    refs = step_refs(rig, 3000, 300)
+    ref = simulate(plant, ctrl, refs, seed=3)
     srv = Server("--seed", "3", "--watchdog-ms", "200")  # loose: the test machine is shared
-    proxy = UdpFaultProxy(
-        ("127.0.0.1", srv.port), loss=0.05, corrupt=0.02, duplicate=0.02, reorder=0.02, seed=11
-    ).start()
     try:
-        rig = Rig().with_overrides(safety=NO_LIMIT)
-        plant = make_plant(rig, "rig")
-        ctrl = build_controller(rig, "proposed")
-        refs = step_refs(rig, 3000, 300)
-        ref = simulate(plant, ctrl, refs, seed=3)
-        be = UdpBackend(*proxy.address, rig, timeout=5e-3, max_missed=10)
-        res = run_loop(be, ctrl, refs, rig=rig, clock=FakeClock())
+        proxy = UdpFaultProxy(
+            ("127.0.0.1", srv.port), loss=0.05, corrupt=0.02, duplicate=0.02, reorder=0.02, seed=11
+        ).start()
+        try:
+            be = UdpBackend(*proxy.address, rig, timeout=5e-3, max_missed=10)
+            res = run_loop(be, ctrl, refs, rig=rig, clock=FakeClock())
+        finally:
+            proxy.stop()
     finally:
-        proxy.stop()
         srv.stop()
     assert res.status == "completed", res.status
     cnt = res.backend["counters"]
