@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import pytest
 
+import pneutrack
 from pneutrack.params import Rig
 from pneutrack.plant import Plant, make_plant
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    """Which pneutrack is under test: the first line to read when an editable install
+    points at another checkout (``PYTHONPATH=src`` must win; child processes inherit it)."""
+    return f"pneutrack: {pneutrack.__file__}"
 
 
 @pytest.fixture(scope="session")

@@ -25,6 +25,7 @@ def _run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str
     )
 
 
+@pytest.mark.integration
 def test_python_m_help_exits_0() -> None:
     r = _run("--help")
     assert r.returncode == 0 and "simulate" in r.stdout
@@ -38,10 +39,23 @@ def test_console_script_resolves() -> None:
     assert shutil.which("pneutrack") is not None
 
 
+@pytest.mark.integration
+def test_child_processes_import_the_package_under_test() -> None:
+    """The process tests run ``python -m pneutrack``: it must be this pneutrack, not the
+    one an editable install elsewhere points at."""
+    import pneutrack
+
+    code = "import pneutrack; print(pneutrack.__file__)"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert Path(r.stdout.strip()).resolve() == Path(pneutrack.__file__).resolve()
+
+
+@pytest.mark.integration
 def test_import_does_not_load_matplotlib_or_control() -> None:
     code = "import sys, pneutrack; print('matplotlib' in sys.modules, 'control' in sys.modules)"
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert r.stdout.split() == ["False", "False"]
+    assert r.stdout.split() == ["False", "False"], r.stderr
 
 
 def test_simulate_writes_log_and_manifest(tmp_path: Path) -> None:
@@ -84,6 +98,7 @@ def test_design_export_shape(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert set(d["derived"]) == {"eta", "K_E", "beta", "alpha", "h", "g"}
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     ("rig_text", "args", "needle"),
     [
@@ -113,6 +128,7 @@ def test_bad_input_is_one_line_and_exit_2(
     assert not (tmp_path / "o" / "log.csv").exists()
 
 
+@pytest.mark.integration
 def test_scenario_outside_the_stroke_is_refused(tmp_path: Path) -> None:
     f = tmp_path / "far.toml"
     f.write_text('name = "far"\nduration = 1.0\n[x_ref]\nsteps = [{ t = 0.1, height = 0.2 }]\n')

@@ -573,6 +573,7 @@ def test_describe_design_lists_everything() -> None:
         assert key in text, key
 
 
+@pytest.mark.integration
 def test_import_design_does_not_load_control() -> None:
     code = "import sys, pneutrack.design; assert 'control' not in sys.modules"
-    subprocess.run([sys.executable, "-c", code], check=True)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

@@ -15,6 +15,8 @@ import pytest
 from pneutrack._types import CHANNELS, LOOP_CHANNELS
 from pneutrack.results import read_json, read_log_csv
 
+pytestmark = pytest.mark.integration  # every test here runs the command in a child process
+
 
 def cmd(name: str, *args: str) -> list[str]:
     """`python -m pneutrack NAME ARGS`."""

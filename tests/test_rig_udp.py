@@ -266,6 +266,7 @@ def test_server_watchdog_centres_latches_and_refuses_until_reset(rig_plant) -> N
 # --- against a server process ---------------------------------------------------------------
 
 
+@pytest.mark.integration
 def test_server_process_watchdog_on_wall_time(server: Server) -> None:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.settimeout(2.0)
@@ -284,6 +285,7 @@ def test_server_process_watchdog_on_wall_time(server: Server) -> None:
         s.close()
 
 
+@pytest.mark.integration
 def test_loop_against_server_process_tracks_fig8a_like_in_process(relaxed_server: Server) -> None:
     """Lockstep on a fake client clock: with no frame lost the run equals simulate()."""
     rig = Rig().with_overrides(safety=NO_LIMIT)
@@ -308,6 +310,7 @@ def test_loop_against_server_process_tracks_fig8a_like_in_process(relaxed_server
     assert e_udp[1] == pytest.approx(e_ref[1], rel=0.05, abs=5e-5)
 
 
+@pytest.mark.integration
 def test_loop_against_server_process_in_real_time(relaxed_server: Server) -> None:
     """Two seconds on the wall clock at 1 kHz (watchdog relaxed: the test machine is shared)."""
     rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
@@ -319,6 +322,7 @@ def test_loop_against_server_process_in_real_time(relaxed_server: Server) -> Non
     assert res["x"][-1] == pytest.approx(refs[-1, 1], abs=5e-3)
 
 
+@pytest.mark.integration
 def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
     relaxed_server: Server, tmp_path
 ) -> None:  # type: ignore[no-untyped-def]
@@ -361,6 +365,7 @@ def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
     np.testing.assert_array_equal(back.data, res.data)
 
 
+@pytest.mark.integration
 def test_lossy_link_is_counted_and_the_loop_stays_stable() -> None:
     """5 % loss each way plus corruption, duplication and reordering, through a proxy."""
     rig = Rig().with_overrides(safety=NO_LIMIT)
