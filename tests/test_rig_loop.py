@@ -6,6 +6,8 @@ All on the fake clock: no test here sleeps on the real clock.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,9 +16,9 @@ from pneutrack._types import CHANNELS, LOOP_CHANNELS
 from pneutrack.discrete import build_controller
 from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import Rig
-from pneutrack.plant import make_plant
+from pneutrack.plant import Plant, make_plant
 from pneutrack.results import read_log_csv
-from pneutrack.rig import FakeClock, LifecycleState, run_loop
+from pneutrack.rig import FakeClock, LifecycleState, RigBackend, run_loop
 from pneutrack.rig.faults import FaultyBackend
 from pneutrack.rig.log import ChunkedLog, RunRecorder
 from pneutrack.rig.sim import SimBackend
@@ -41,7 +43,7 @@ def rig() -> Rig:
 
 
 @pytest.fixture(scope="module")
-def plant(rig: Rig):  # type: ignore[no-untyped-def]
+def plant(rig: Rig) -> Plant:
     return make_plant(rig, "rig")
 
 
@@ -69,7 +71,7 @@ def test_loop_on_sim_backend_equals_simulate(name: str, delay: int) -> None:
     assert np.all(res["lateness"] == 0.0) and np.all(res["missed"] == 0.0)
 
 
-def test_rate_limiter_ramps_steps_with_default_limits(plant) -> None:  # type: ignore[no-untyped-def]
+def test_rate_limiter_ramps_steps_with_default_limits() -> None:
     rig = Rig()  # default [safety]: 2 m/s, 2e5 N/s
     ctrl = build_controller(rig, "p")
     refs = step_refs(rig, 600)
@@ -87,7 +89,7 @@ def test_rate_limiter_ramps_steps_with_default_limits(plant) -> None:  # type: i
     assert res.interlocks["ref_limited_samples"] == 24
 
 
-def stall_at(clock: FakeClock, k_stall: int, dt_ns: int):  # type: ignore[no-untyped-def]
+def stall_at(clock: FakeClock, k_stall: int, dt_ns: int) -> Callable[[int], None]:
     def on_read(k: int) -> None:
         if k == k_stall:
             clock.advance(dt_ns)
@@ -95,7 +97,7 @@ def stall_at(clock: FakeClock, k_stall: int, dt_ns: int):  # type: ignore[no-unt
     return on_read
 
 
-def test_skip_policy_drops_passed_deadlines_and_rig_holds_command(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+def test_skip_policy_drops_passed_deadlines_and_rig_holds_command(rig: Rig, plant: Plant) -> None:
     clock = FakeClock()
     inner = SimBackend(plant, seed=2, n_samples=700)
     be = FaultyBackend(inner, on_read=stall_at(clock, 100, 2_500_000))  # 2.5 Ts late
@@ -113,7 +115,7 @@ def test_skip_policy_drops_passed_deadlines_and_rig_holds_command(rig: Rig, plan
     assert inner.vrig.k == 500
 
 
-def test_catch_up_policy_serves_every_sample(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+def test_catch_up_policy_serves_every_sample(rig: Rig, plant: Plant) -> None:
     clock = FakeClock()
     be = FaultyBackend(
         SimBackend(plant, seed=2, n_samples=700), on_read=stall_at(clock, 100, 2_500_000)
@@ -135,7 +137,7 @@ def test_catch_up_policy_serves_every_sample(rig: Rig, plant) -> None:  # type: 
     assert res.timing["overruns"] >= 2
 
 
-def test_bad_arguments(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+def test_bad_arguments(rig: Rig, plant: Plant) -> None:
     ctrl = build_controller(rig, "p")
     be = SimBackend(plant, n_samples=10)
     with pytest.raises(ParameterError, match="overrun policy"):
@@ -150,7 +152,13 @@ def test_bad_arguments(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
 # --- lifecycle --------------------------------------------------------------------------
 
 
-def test_lifecycle_write_refused_unless_active(plant) -> None:  # type: ignore[no-untyped-def]
+def state_of(be: RigBackend) -> LifecycleState:
+    """``be.state``, read through a call: after ``assert be.state is X`` mypy narrows the
+    attribute to ``X`` and does not see that ``be.activate()`` and friends change it."""
+    return be.state
+
+
+def test_lifecycle_write_refused_unless_active(plant: Plant) -> None:
     be = SimBackend(plant, n_samples=100)
     cal = Calibration.from_rig(plant.rig)
     c = cal.centre_counts
@@ -158,29 +166,33 @@ def test_lifecycle_write_refused_unless_active(plant) -> None:  # type: ignore[n
     with pytest.raises(RigFault, match="write refused"):
         be.write((c, c))
     be.configure()
-    assert be.state is LifecycleState.INACTIVE
+    assert state_of(be) is LifecycleState.INACTIVE
     be.read(0)  # reading is allowed while inactive
     with pytest.raises(RigFault, match="write refused"):
         be.write((c, c))
     be.activate()
+    assert state_of(be) is LifecycleState.ACTIVE
     be.write((3000, 1000))
     assert be.held_counts == (3000, 1000)
     with pytest.raises(RigFault, match="outside"):
         be.write((5000, 0))
-    assert be.state is LifecycleState.FAULT and be.held_counts == (c, c)
+    assert state_of(be) is LifecycleState.FAULT and be.held_counts == (c, c)
     with pytest.raises(RigFault, match="write refused"):
         be.write((c, c))
     be.deactivate()
     be.activate()
     be.write((3000, 1000))
     be.deactivate()
+    assert state_of(be) is LifecycleState.INACTIVE
     assert be.held_counts == (c, c) and be.command_counts == (c, c)
     be.close()
-    assert be.state is LifecycleState.FINALIZED
+    assert state_of(be) is LifecycleState.FINALIZED
 
 
 @pytest.mark.parametrize("exc", [RuntimeError, KeyboardInterrupt])
-def test_context_manager_reaches_safe_state_on_every_exit(plant, exc: type[BaseException]) -> None:  # type: ignore[no-untyped-def]
+def test_context_manager_reaches_safe_state_on_every_exit(
+    plant: Plant, exc: type[BaseException]
+) -> None:
     be = SimBackend(plant, n_samples=100)
     c = be.calibration.centre_counts
     with pytest.raises(exc):
@@ -194,7 +206,7 @@ def test_context_manager_reaches_safe_state_on_every_exit(plant, exc: type[BaseE
     assert any(e["event"] == "safe_state" for e in be.events)
 
 
-def test_keyboard_interrupt_in_loop_leaves_valves_centred(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+def test_keyboard_interrupt_in_loop_leaves_valves_centred(rig: Rig, plant: Plant) -> None:
     be = SimBackend(plant, seed=0, n_samples=700)
 
     def ctrl_c(k: int) -> None:
@@ -216,7 +228,7 @@ def test_keyboard_interrupt_in_loop_leaves_valves_centred(rig: Rig, plant) -> No
     assert res.backend["final_command_counts"] == [c, c]
 
 
-def test_read_fault_is_a_rig_fault_in_safe_state(rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+def test_read_fault_is_a_rig_fault_in_safe_state(rig: Rig, plant: Plant) -> None:
     def broken(k: int, cF: float, cx: float) -> tuple[float, float]:
         if k == 50:
             raise OSError("cable pulled")
@@ -236,7 +248,9 @@ def test_read_fault_is_a_rig_fault_in_safe_state(rig: Rig, plant) -> None:  # ty
 # --- logs -------------------------------------------------------------------------------
 
 
-def test_chunked_log_is_readable_mid_run_and_complete_at_the_end(tmp_path, rig: Rig, plant) -> None:  # type: ignore[no-untyped-def]
+def test_chunked_log_is_readable_mid_run_and_complete_at_the_end(
+    tmp_path: Path, rig: Rig, plant: Plant
+) -> None:
     path = tmp_path / "log.csv"
     seen: list[int] = []
     log = ChunkedLog(path, LOOP_CHANNELS, chunk=100)
@@ -262,7 +276,7 @@ def test_chunked_log_is_readable_mid_run_and_complete_at_the_end(tmp_path, rig: 
     np.testing.assert_array_equal(back.data, res.data)  # repr round-trips float64 exactly
 
 
-def test_read_log_tolerates_a_cut_last_line(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_read_log_tolerates_a_cut_last_line(tmp_path: Path) -> None:
     path = tmp_path / "log.csv"
     with ChunkedLog(path, ("t", "a"), chunk=2) as log:
         for i in range(5):
@@ -272,7 +286,7 @@ def test_read_log_tolerates_a_cut_last_line(tmp_path) -> None:  # type: ignore[n
     assert len(read_log_csv(path)) == 5
 
 
-def test_run_recorder_provisional_then_final(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_run_recorder_provisional_then_final(tmp_path: Path) -> None:
     from pneutrack.results import read_json
 
     rec = RunRecorder(tmp_path, {"command": ["x"]})

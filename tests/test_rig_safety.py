@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -10,7 +11,16 @@ import pytest
 from pneutrack.discrete import build_controller
 from pneutrack.params import Rig
 from pneutrack.plant import make_plant
-from pneutrack.rig import FakeClock, Interlocks, LifecycleState, RefRateLimiter, run_loop
+from pneutrack.rig import (
+    FakeClock,
+    Interlocks,
+    LifecycleState,
+    LoopResult,
+    RefRateLimiter,
+    RigBackend,
+    Trip,
+    run_loop,
+)
 from pneutrack.rig.faults import FaultyBackend
 from pneutrack.rig.sim import SimBackend
 from pneutrack.sensors import Calibration
@@ -23,14 +33,27 @@ def step_refs(rig: Rig, n: int, k0: int = 200, dF: float = 500.0, dx: float = 0.
     return refs
 
 
-def run(rig: Rig, refs: np.ndarray, *, controller: str = "p", fault=None, on_read=None, clock=None):  # type: ignore[no-untyped-def]
+Fault = Callable[[int, float, float], tuple[float, float]]
+
+
+def run(
+    rig: Rig,
+    refs: np.ndarray,
+    *,
+    controller: str = "p",
+    fault: Fault | None = None,
+    on_read: Callable[[int], None] | None = None,
+    clock: FakeClock | None = None,
+) -> tuple[LoopResult, SimBackend, RigBackend]:
+    """The loop on the rig plant (seed 4); the back-end wrapped when a fault is given."""
     inner = SimBackend(make_plant(rig, "rig"), seed=4, n_samples=len(refs) + 10)
-    be = FaultyBackend(inner, fault, on_read) if (fault or on_read) else inner
+    be: RigBackend = FaultyBackend(inner, fault, on_read) if (fault or on_read) else inner
     res = run_loop(be, build_controller(rig, controller), refs, rig=rig, clock=clock or FakeClock())
     return res, inner, be
 
 
-def assert_tripped_safe(res, inner, be, interlock: str) -> None:  # type: ignore[no-untyped-def]
+def assert_tripped_safe(res: LoopResult, inner: SimBackend, be: RigBackend, interlock: str) -> Trip:
+    """The run ended on ``interlock``, in the safe state; returns the trip."""
     assert res.status == f"tripped: {interlock}", res.status
     assert res.trip is not None and res.trip.interlock == interlock
     c = inner.calibration.centre_counts
@@ -47,6 +70,7 @@ def assert_tripped_safe(res, inner, be, interlock: str) -> None:  # type: ignore
     kinds = [e["event"] for e in be.events]
     i_fault = kinds.index("fault")
     assert kinds[i_fault - 1] == "safe_state"
+    return res.trip
 
 
 @pytest.mark.parametrize("controller", ["p", "proposed"])
@@ -72,16 +96,16 @@ def test_clean_run_at_rest_with_noiseless_quantized_sensors_does_not_trip_stuck(
 def test_soft_position_limit() -> None:
     rig = Rig().with_overrides(safety={"x_soft_max": 0.17})
     res, inner, be = run(rig, step_refs(rig, 2000))  # x_ref 0.193 > 0.17
-    assert_tripped_safe(res, inner, be, "x_soft_limit")
-    assert res.trip.values["x_meas"] > 0.17
-    assert res.trip.sample > 200
+    trip = assert_tripped_safe(res, inner, be, "x_soft_limit")
+    assert trip.values["x_meas"] > 0.17
+    assert trip.sample > 200
 
 
 def test_force_limit() -> None:
     rig = Rig().with_overrides(safety={"F_limit": 300.0})
     res, inner, be = run(rig, step_refs(rig, 2000, dx=0.0))  # 500 N > 300 N
-    assert_tripped_safe(res, inner, be, "force_limit")
-    assert abs(res.trip.values["F_meas"]) > 300.0
+    trip = assert_tripped_safe(res, inner, be, "force_limit")
+    assert abs(trip.values["F_meas"]) > 300.0
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
@@ -90,8 +114,8 @@ def test_sensor_nan(bad: float) -> None:
     res, inner, be = run(
         rig, step_refs(rig, 500), fault=lambda k, cF, cx: (bad, cx) if k >= 300 else (cF, cx)
     )
-    assert_tripped_safe(res, inner, be, "sensor_nan")
-    assert res.trip.sample == 300
+    trip = assert_tripped_safe(res, inner, be, "sensor_nan")
+    assert trip.sample == 300
 
 
 @pytest.mark.parametrize("which", ["F0", "Ftop", "x0", "xtop"])
@@ -110,8 +134,8 @@ def test_sensor_out_of_range(which: str) -> None:
         }[which]
 
     res, inner, be = run(rig, step_refs(rig, 500), fault=fault)
-    assert_tripped_safe(res, inner, be, "sensor_range")
-    assert res.trip.sample == 300
+    trip = assert_tripped_safe(res, inner, be, "sensor_range")
+    assert trip.sample == 300
 
 
 def test_stuck_position_sensor_while_valve_open() -> None:
@@ -126,11 +150,11 @@ def test_stuck_position_sensor_while_valve_open() -> None:
         return cF, cx
 
     res, inner, be = run(rig, step_refs(rig, 1500, dF=0.0), fault=fault)
-    assert_tripped_safe(res, inner, be, "sensor_stuck")
-    assert res.trip.values["sensor"] == "x"
-    assert abs(res.trip.values["u_b"]) >= res.trip.values["stuck_u"]
+    trip = assert_tripped_safe(res, inner, be, "sensor_stuck")
+    assert trip.values["sensor"] == "x"
+    assert abs(trip.values["u_b"]) >= trip.values["stuck_u"]
     # The step starts at 200, then the command is far from centre for 100 samples.
-    assert 300 <= res.trip.sample <= 310
+    assert 300 <= trip.sample <= 310
 
 
 def test_stuck_force_sensor_while_valve_open() -> None:
@@ -140,8 +164,8 @@ def test_stuck_force_sensor_while_valve_open() -> None:
         step_refs(rig, 1500, dx=0.0, dF=800.0),
         fault=lambda k, cF, cx: (2100.0, cx) if k >= 150 else (cF, cx),
     )
-    assert_tripped_safe(res, inner, be, "sensor_stuck")
-    assert res.trip.values["sensor"] == "F"
+    trip = assert_tripped_safe(res, inner, be, "sensor_stuck")
+    assert trip.values["sensor"] == "F"
 
 
 def test_watchdog_after_consecutive_missed_deadlines() -> None:
@@ -155,9 +179,9 @@ def test_watchdog_after_consecutive_missed_deadlines() -> None:
             clock.advance(6_500_000)  # 6 dropped: trips
 
     res, inner, be = run(rig, step_refs(rig, 500), on_read=stall, clock=clock)
-    assert_tripped_safe(res, inner, be, "watchdog")
-    assert res.trip.sample == 200
-    assert res.trip.values["consecutive_missed"] == 6.0
+    trip = assert_tripped_safe(res, inner, be, "watchdog")
+    assert trip.sample == 200
+    assert trip.values["consecutive_missed"] == 6.0
     assert res.timing["missed_deadlines"] == 9
 
 
@@ -178,8 +202,10 @@ def test_interlock_unit_order_and_limiter() -> None:
     rig = Rig()
     ilk = Interlocks(rig.safety, Calibration.from_rig(rig), rig.valve.u_max)
     assert ilk.check_reading(0, 0.0, 2048, 1953, 0.0, 0.143) is None
-    assert ilk.check_reading(1, 0.0, math.nan, 0, 0.0, 0.0).interlock == "sensor_nan"  # type: ignore[union-attr]
-    assert ilk.check_reading(1, 0.0, 2048, 0, 0.0, 0.0).interlock == "sensor_range"  # type: ignore[union-attr]
+    nan = ilk.check_reading(1, 0.0, math.nan, 0, 0.0, 0.0)
+    assert nan is not None and nan.interlock == "sensor_nan"  # NaN is checked before range
+    out = ilk.check_reading(1, 0.0, 2048, 0, 0.0, 0.0)
+    assert out is not None and out.interlock == "sensor_range"
     lim = RefRateLimiter(1000.0, 1.0, 1e-3)
     lim.start(0.0, 0.1)
     assert lim.step(5.0, 0.2) == (1.0, 0.101)

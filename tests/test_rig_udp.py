@@ -10,7 +10,8 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,9 +19,9 @@ import pytest
 from pneutrack._types import LOOP_CHANNELS
 from pneutrack.discrete import build_controller
 from pneutrack.params import Rig
-from pneutrack.plant import make_plant
-from pneutrack.results import read_log_csv
-from pneutrack.rig import FakeClock, MonotonicClock, run_loop
+from pneutrack.plant import Plant, make_plant
+from pneutrack.results import SimResult, read_log_csv
+from pneutrack.rig import FakeClock, LoopResult, MonotonicClock, run_loop
 from pneutrack.rig.faults import UdpFaultProxy
 from pneutrack.rig.log import ChunkedLog
 from pneutrack.rig.protocol import (
@@ -32,6 +33,7 @@ from pneutrack.rig.protocol import (
     HELLO,
     SAFE,
     STATE,
+    Frame,
     FrameError,
     decode,
     encode,
@@ -120,7 +122,7 @@ def fig8a_refs(rig: Rig) -> np.ndarray:
         return step_refs(rig, 5000, 500)
 
 
-def errors_after(res, k0: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+def errors_after(res: SimResult | LoopResult, k0: int) -> tuple[float, float]:
     """RMS tracking errors (true outputs) after sample k0 [N, m]."""
     e_f = res["F_ref"][k0:] - res["F"][k0:]
     e_x = res["x_ref"][k0:] - res["x"][k0:]
@@ -151,7 +153,7 @@ def test_frames_round_trip_and_sizes() -> None:
         (lambda b: b"XXXX" + b[4:], "CRC"),
     ],
 )
-def test_damaged_frames_are_rejected(mangle, match: str) -> None:  # type: ignore[no-untyped-def]
+def test_damaged_frames_are_rejected(mangle: Callable[[bytes], bytes], match: str) -> None:
     with pytest.raises(FrameError, match=match):
         decode(mangle(encode(COMMAND, 1, 0, (2048, 2048))))
 
@@ -188,23 +190,25 @@ def test_parse_udp_url() -> None:
 # --- server rules, in-process without sockets ---------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def rig_plant():  # type: ignore[no-untyped-def]
-    rig = Rig()
-    return rig, make_plant(rig, "rig")
+def reply(srv: RigServer, data: bytes, addr: tuple[str, int], now: float) -> Frame:
+    """The server's decoded answer to ``data``; fails if the server drops it."""
+    out = srv.handle(data, addr, now)
+    assert out is not None, "the server dropped a datagram it should answer"
+    return decode(out)
 
 
-def test_server_drops_stale_duplicate_out_of_window_foreign_and_malformed(rig_plant) -> None:  # type: ignore[no-untyped-def]
-    _, plant = rig_plant
-    srv = RigServer(plant, port=0, max_gap=50)
+def test_server_drops_stale_duplicate_out_of_window_foreign_and_malformed(
+    rig_plant: Plant,
+) -> None:
+    srv = RigServer(rig_plant, port=0, max_gap=50)
     try:
         a, b = ("10.0.0.1", 1), ("10.0.0.2", 2)
-        assert decode(srv.handle(encode(HELLO, 0, FLAG_RESET), a, 0.0)).seq == 0  # type: ignore[arg-type]
-        r = decode(srv.handle(encode(COMMAND, 0, 0, (3000, 1000)), a, 0.0))  # type: ignore[arg-type]
+        assert reply(srv, encode(HELLO, 0, FLAG_RESET), a, 0.0).seq == 0
+        r = reply(srv, encode(COMMAND, 0, 0, (3000, 1000)), a, 0.0)
         assert r.seq == 1 and r.payload[2:4] == (3000, 1000)
         assert srv.handle(encode(COMMAND, 0, 0, (4095, 0)), a, 0.0) is None  # duplicate
         # Lost commands 1, 2: command 3 first holds (3000, 1000) over samples 1, 2.
-        r = decode(srv.handle(encode(COMMAND, 3, 0, (2500, 2500)), a, 0.0))  # type: ignore[arg-type]
+        r = reply(srv, encode(COMMAND, 3, 0, (2500, 2500)), a, 0.0)
         assert r.seq == 4 and srv.vrig.k == 4
         assert srv.handle(encode(COMMAND, 2, 0, (0, 0)), a, 0.0) is None  # reordered, late
         assert srv.handle(encode(COMMAND, 500, 0, (0, 0)), a, 0.0) is None  # out of window
@@ -219,15 +223,14 @@ def test_server_drops_stale_duplicate_out_of_window_foreign_and_malformed(rig_pl
         srv.close()
 
 
-def test_server_catch_up_equals_holding_the_command(rig_plant) -> None:  # type: ignore[no-untyped-def]
-    _, plant = rig_plant
-    srv = RigServer(plant, port=0, seed=5)
-    ref = SimBackend(plant, seed=5, n_samples=100)
+def test_server_catch_up_equals_holding_the_command(rig_plant: Plant) -> None:
+    srv = RigServer(rig_plant, port=0, seed=5)
+    ref = SimBackend(rig_plant, seed=5, n_samples=100)
     try:
         a = ("h", 1)
         srv.handle(encode(HELLO, 0, FLAG_RESET), a, 0.0)
         srv.handle(encode(COMMAND, 0, 0, (3000, 1500)), a, 0.0)
-        r = decode(srv.handle(encode(COMMAND, 5, 0, (2000, 2000)), a, 0.0))  # type: ignore[arg-type]
+        r = reply(srv, encode(COMMAND, 5, 0, (2000, 2000)), a, 0.0)
         ref.configure()
         ref.activate()
         for k, counts in enumerate([(3000, 1500)] * 5 + [(2000, 2000)]):
@@ -238,9 +241,8 @@ def test_server_catch_up_equals_holding_the_command(rig_plant) -> None:  # type:
         srv.close()
 
 
-def test_server_watchdog_centres_latches_and_refuses_until_reset(rig_plant) -> None:  # type: ignore[no-untyped-def]
-    _, plant = rig_plant
-    srv = RigServer(plant, port=0, watchdog=0.02)
+def test_server_watchdog_centres_latches_and_refuses_until_reset(rig_plant: Plant) -> None:
+    srv = RigServer(rig_plant, port=0, watchdog=0.02)
     try:
         a = ("h", 1)
         c = srv.cal.centre_counts
@@ -250,14 +252,14 @@ def test_server_watchdog_centres_latches_and_refuses_until_reset(rig_plant) -> N
         assert not srv.check_watchdog(100.019)
         assert srv.check_watchdog(100.021)
         assert srv.held == (c, c) and srv.counters["watchdog_trips"] == 1
-        r = decode(srv.handle(encode(COMMAND, 1, 0, (4000, 100)), a, 100.03))  # type: ignore[arg-type]
+        r = reply(srv, encode(COMMAND, 1, 0, (4000, 100)), a, 100.03)
         assert r.flags & FLAG_WATCHDOG and r.flags & FLAG_SAFE and srv.held == (c, c)
         assert srv.counters["rejected"] == 1
         srv.handle(encode(HELLO, 0, FLAG_RESET), a, 100.04)
-        r = decode(srv.handle(encode(COMMAND, 0, 0, (4000, 100)), a, 100.05))  # type: ignore[arg-type]
+        r = reply(srv, encode(COMMAND, 0, 0, (4000, 100)), a, 100.05)
         assert not r.flags & FLAG_WATCHDOG and srv.held == (4000, 100)
         # SAFE centres and disarms: no watchdog trip afterwards.
-        r = decode(srv.handle(encode(SAFE, 1), a, 100.05))  # type: ignore[arg-type]
+        r = reply(srv, encode(SAFE, 1), a, 100.05)
         assert r.flags & FLAG_SAFE and not srv.check_watchdog(200.0)
     finally:
         srv.close()
@@ -324,8 +326,8 @@ def test_loop_against_server_process_in_real_time(relaxed_server: Server) -> Non
 
 @pytest.mark.integration
 def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
-    relaxed_server: Server, tmp_path
-) -> None:  # type: ignore[no-untyped-def]
+    relaxed_server: Server, tmp_path: Path
+) -> None:
     rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
     refs = step_refs(rig, 5000, 100)
     # 40 consecutive silent samples (~40 ms at 1 kHz) declare the server dead: inside the
