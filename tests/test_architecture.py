@@ -76,10 +76,12 @@ def _imports(text: str, rel: Path) -> list[tuple[int, str]]:
     here = rel.parts[:-1]
     found: list[tuple[int, str]] = []
     for node in ast.walk(tree):
+        if not isinstance(node, (ast.Import, ast.ImportFrom)):
+            continue
         names: list[str] = []
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
+        else:
             if node.level:  # relative import: resolve against this module's package
                 base = here[: len(here) - (node.level - 1)]
                 mod = ".".join(("pneutrack", *base, *([node.module] if node.module else [])))

@@ -66,7 +66,7 @@ def test_noninteracting_has_no_cross_coupling_on_the_paper_plant() -> None:
     rig = Rig().with_overrides(paper={"F_c": 0.0})
     plant = make_plant(rig, "paper")
     n = 3000
-    dev = {}
+    dev: dict[tuple[str, int], float] = {}
     for name in ("p", "noninteracting"):
         ctrl = build_controller(rig, name)
         for col, h in ((0, 40.0), (1, 0.004)):  # small steps: the valves stay unsaturated
@@ -92,7 +92,7 @@ def test_on_the_rig_the_proposed_controller_has_the_smallest_steady_offsets(
     where comparing means is meaningless, and its RMS is below the P controller's.
     """
     sc = load_scenario(scenario)
-    stats = {}
+    stats: dict[str, tuple[float, float, float]] = {}
     for name in ("p", "noninteracting", "proposed"):
         res = _run(rig, "rig", name, scenario, sc.duration)
         e_f, e_x = _steady(res, sc.steady[0][0])
@@ -110,7 +110,7 @@ def test_stiction_makes_the_proposed_controller_hunt_on_the_rig(rig: Rig) -> Non
     standard deviation); without friction it falls below 0.02 mm.
     """
     sc = load_scenario("fig8a")
-    std = {}
+    std: dict[str, float] = {}
     for label, r in (
         ("default", rig),
         ("frictionless", rig.with_overrides(paper={"F_c": 0.0}, friction={"F_s": 0.0})),

@@ -30,7 +30,7 @@ from pneutrack.params import Rig
 from pneutrack.plant import make_plant
 
 OMEGA = np.logspace(-1, 3, 300)  # 0.1 ... 1000 rad/s, the band of the acceptance criteria
-S = 1j * OMEGA
+S = (1j * OMEGA).astype(np.complex128)  # already complex128; astype tells the type checker
 TABLE1 = Rig()
 
 
@@ -385,7 +385,7 @@ def test_closed_loop_with_physical_linearization() -> None:
             B = np.vstack([lin.B @ r.D[:, :2], r.B[:, :2]])
             C = np.hstack([lin.C, np.zeros((2, r.order))])
             n = A.shape[0]
-            w = 1j * np.logspace(-1, 2, 50)
+            w = (1j * np.logspace(-1, 2, 50)).astype(np.complex128)
             T = np.array([C @ np.linalg.solve(sk * np.eye(n) - A, B) for sk in w])
             ref = eval_diag(design(TABLE1).H_YR, w)
             np.testing.assert_allclose(T[:, 0, 0], ref[:, 0, 0], rtol=0.05, atol=0)
@@ -483,9 +483,10 @@ def test_unknown_names_are_refused() -> None:
         build_controller(TABLE1, "pid")
     with pytest.raises(DesignError, match="allowed tustin, zoh"):
         build_controller(TABLE1, "proposed", method="foh")
+    d = design(TABLE1)
     for fn in (realize, continuous_controller, closed_loop, closed_loop_check):
         with pytest.raises(DesignError, match="unknown controller"):
-            fn(TABLE1, "lqr")
+            fn(d, "lqr")
     with pytest.raises(DesignError, match="unknown controller"):
         export_design(TABLE1, "x", "tustin", False)
 
@@ -505,10 +506,8 @@ def test_internal_instability_is_refused(monkeypatch: pytest.MonkeyPatch) -> Non
     """A plant that is not the one designed for makes the loop unstable: refused."""
     import pneutrack.loops as lmod
 
-    real = lmod.plant_ss
-
     def wrong_sign(p: Any) -> Any:
-        A, B, C = real(p)
+        A, B, C = plant_ss(p)  # pneutrack.linear's, the function loops imports
         return A, -B, C
 
     monkeypatch.setattr(lmod, "plant_ss", wrong_sign)

@@ -31,7 +31,8 @@ N_STEPS = 2000
 def small_inputs(n: int, seed: int) -> np.ndarray:
     """Zero-mean random deviations (n, 4), 1 N and 10 um rms: |u| stays below ~0.3 V."""
     rng = np.random.default_rng(seed)
-    return rng.normal(size=(n, 4)) * np.array([1.0, 1e-5, 1.0, 1e-5])
+    w: np.ndarray = rng.normal(size=(n, 4)) * np.array([1.0, 1e-5, 1.0, 1e-5])
+    return w
 
 
 def run(ctrl: StateSpaceController, W: np.ndarray) -> np.ndarray:
@@ -228,9 +229,10 @@ def test_state_is_read_only_copy() -> None:
 
 
 def test_construction_validates() -> None:
+    nan = np.full((1, 1), np.nan)
     with pytest.raises(DesignError, match="non-finite"):
         StateSpaceController(
-            "x", [[np.nan]], np.zeros((1, 4)), np.zeros((2, 1)), np.zeros((2, 4)), 1e-3, 5.0
+            "x", nan, np.zeros((1, 4)), np.zeros((2, 1)), np.zeros((2, 4)), 1e-3, 5.0
         )
     with pytest.raises(DesignError, match="Ts"):
         StateSpaceController(
@@ -246,14 +248,16 @@ def test_to_dict_round_trip() -> None:
     c = build_controller(RIG, "proposed", method="zoh", anti_windup=True)
     d = c.to_dict()
     assert d["controller"] == "proposed" and d["method"] == "zoh" and d["anti_windup"] is True
+    Ts, u_max = d["Ts"], d["u_max"]
+    assert isinstance(Ts, float) and isinstance(u_max, float)
     c2 = StateSpaceController(
         "proposed",
         np.array(d["A"]),
         np.array(d["B"]),
         np.array(d["C"]),
         np.array(d["D"]),
-        d["Ts"],
-        d["u_max"],
+        Ts,
+        u_max,
         anti_windup=True,
         method="zoh",
     )

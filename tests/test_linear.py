@@ -29,7 +29,7 @@ def test_paper_plant_at_F0_zero_differs_only_through_K_E(paper_plant: Plant) -> 
 
 
 def test_closed_form_matches_python_control(rig: Rig) -> None:
-    s = 1j * np.logspace(-1, 3, 50)
+    s = (1j * np.logspace(-1, 3, 50)).astype(np.complex128)
     H = H_tf(rig.paper)
     ref = np.moveaxis(H(s), -1, 0)
     np.testing.assert_allclose(H_eval(rig.paper, s), ref, rtol=1e-12, atol=0)

@@ -81,5 +81,5 @@ def test_balance_is_an_exact_power_of_two_similarity() -> None:
         np.testing.assert_array_equal(np.log2(np.abs(ratio)), np.round(np.log2(np.abs(ratio))))
         assert np.all(ratio > 0)
     np.testing.assert_array_equal(out.D, raw.D)
-    s = 1j * np.logspace(-1, 3, 40)
+    s = (1j * np.logspace(-1, 3, 40)).astype(np.complex128)
     np.testing.assert_allclose(out.eval(s), raw.eval(s), rtol=1e-10, atol=0)

@@ -81,7 +81,9 @@ def test_every_field_is_documented() -> None:
         ({"safety": {"x_soft_max": 0.5}}, "[safety] x_soft_max = 0.5"),
     ],
 )
-def test_bad_values_are_refused_naming_the_key(tables: dict, needle: str) -> None:
+def test_bad_values_are_refused_naming_the_key(
+    tables: dict[str, dict[str, object]], needle: str
+) -> None:
     with pytest.raises(ParameterError) as exc:
         Rig.from_mapping(tables)
     assert needle in str(exc.value)

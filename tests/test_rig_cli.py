@@ -119,9 +119,9 @@ def test_ctrl_c_leaves_valves_centred_and_log_readable(tmp_path: Path) -> None:
     )
     try:
         end = time.monotonic() + 60
+        log_csv = out / "log.csv"
         while time.monotonic() < end:  # wait (bounded) until samples reach the disk
-            log = out / "log.csv"
-            if log.exists() and log.read_text().count("\n") > 300:
+            if log_csv.exists() and log_csv.read_text().count("\n") > 300:
                 break
             time.sleep(0.05)
         else:

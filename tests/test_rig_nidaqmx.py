@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import types
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -143,7 +144,7 @@ def test_missing_module_is_a_parameter_error(monkeypatch: pytest.MonkeyPatch) ->
         be.configure()
 
 
-def test_config_file(tmp_path: Any) -> None:
+def test_config_file(tmp_path: Path) -> None:
     p = tmp_path / "daq.toml"
     p.write_text('[nidaqmx]\nai_force = "PXI1Slot2/ai3"\nposition_v_max = 5\n')
     cfg = load_nidaqmx_config(p)

@@ -138,7 +138,8 @@ def test_virtual_rig_reproduces_simulate_at_count_level(rig: Rig, rig_plant: Pla
         )
         u = ctrl.step(w).copy()
         out[k] = u
-        vr.write(tuple(int(np.floor((ui + centre - s.da_min) / s.lsb("da") + 0.5)) for ui in u))
+        ca, cb = (int(np.floor((ui + centre - s.da_min) / s.lsb("da") + 0.5)) for ui in u)
+        vr.write((ca, cb))
     np.testing.assert_allclose(out, ref.data[:, 7:9], rtol=0, atol=1e-12)
     np.testing.assert_allclose(
         vr.true_outputs()[1],

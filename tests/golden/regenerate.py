@@ -34,7 +34,7 @@ import subprocess
 import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import cases  # tests/golden/cases.py: this script's directory is sys.path[0]
 import numpy as np
@@ -100,7 +100,8 @@ def main() -> int:
         run = cases.run_case(case)
         rec = run.record()
         if not _same_record(case.path, rec):
-            np.savez_compressed(case.path, **rec)
+            # cast: mypy checks ``**rec`` against savez_compressed's ``allow_pickle: bool``.
+            np.savez_compressed(case.path, **cast("dict[str, Any]", rec))
             written += 1
         rms_f, rms_x = run.rms_errors()
         summary.append(
@@ -124,6 +125,7 @@ def main() -> int:
     for p in stale:
         p.unlink()
     dirty = _git("status", "--porcelain", "--", "src", "pyproject.toml")
+    diverged = [s["file"] for s in summary if s["status"] != "ok"]
     readme = {
         "what": (
             "Golden runs of pneutrack's simulator, checked by tests/test_golden.py. Each "
@@ -146,13 +148,13 @@ def main() -> int:
             "python": platform.python_version(),
         },
         "platform": f"{platform.system()} {platform.machine()}",
-        "diverged": [s["file"] for s in summary if s["status"] != "ok"],
+        "diverged": diverged,
         "cases": summary,
     }
     cases.README.write_text(json.dumps(readme, indent=2) + "\n", encoding="utf-8")
     print(
         f"{len(todo)} cases: {written} file(s) written, {len(todo) - written} unchanged, "
-        f"{len(stale)} stale removed, {len(readme['diverged'])} diverged -> {cases.GOLDEN_DIR}",
+        f"{len(stale)} stale removed, {len(diverged)} diverged -> {cases.GOLDEN_DIR}",
         file=sys.stderr,
     )
     return 0
