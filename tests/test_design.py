@@ -313,8 +313,9 @@ def test_closed_loop_random(rig: Rig) -> None:
 @given(rigs())
 @PROPERTY
 def test_p_controller_refused_exactly_when_unstable(rig: Rig) -> None:
-    """The P baseline is not stable for every valid rig (e.g. halved P10, P20 lower K_E
-    and the damping of the x loop): closed_loop_check must refuse exactly those."""
+    """The P baseline is not stable for every valid rig (lower P10, P20 lower K_E and the
+    damping of the x loop): closed_loop_check must refuse exactly those. Both branches
+    run: 2 of the 20 derandomized rigs are unstable."""
     stable = bool(np.max(closed_loop(design(rig), "p").poles.real) < 0.0)
     if stable:
         assert closed_loop_check(design(rig), "p").max_real_pole < 0.0
@@ -493,13 +494,9 @@ def test_unknown_names_are_refused() -> None:
 
 def test_too_slow_sampling_is_refused() -> None:
     rig = TABLE1.with_overrides(timing={"Ts": 0.05})
-    with pytest.raises(DesignError, match="unstable loop|departs from the continuous"):
+    with pytest.raises(DesignError, match="unstable loop|departs from the continuous") as exc:
         build_controller(rig, "proposed")
-    # The error is one line.
-    try:
-        build_controller(rig, "proposed")
-    except DesignError as exc:
-        assert "\n" not in str(exc)
+    assert "\n" not in str(exc.value)  # the error is one line
 
 
 def test_internal_instability_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:

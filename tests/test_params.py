@@ -90,7 +90,7 @@ def test_bad_values_are_refused_naming_the_key(
     assert "\n" not in str(exc.value)
 
 
-def test_nothing_is_half_applied(tmp_path: Path) -> None:
+def test_nothing_is_half_applied() -> None:
     base = Rig()
     with pytest.raises(ParameterError):
         base.with_overrides(paper={"M": 3.0, "A2": 5.0})

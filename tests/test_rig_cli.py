@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import select
 import signal
 import subprocess
@@ -142,7 +141,6 @@ def test_ctrl_c_leaves_valves_centred_and_log_readable(tmp_path: Path) -> None:
     )
     log = read_log_csv(out / "log.csv")
     assert 300 <= len(log) == man["samples"]
-    json.dumps(man)
 
 
 def test_run_against_rig_server_process(tmp_path: Path) -> None:

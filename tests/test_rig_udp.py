@@ -41,6 +41,7 @@ from pneutrack.rig.protocol import (
 from pneutrack.rig.sim import SimBackend
 from pneutrack.rig.udp_client import UdpBackend, parse_udp_url
 from pneutrack.rig.udp_server import RigServer
+from pneutrack.scenarios import load_scenario
 from pneutrack.sim import simulate
 
 NO_LIMIT = {"ref_rate_x": 1e9, "ref_rate_F": 1e12}
@@ -111,15 +112,6 @@ def step_refs(rig: Rig, n: int, k0: int = 200) -> np.ndarray:
     refs[k0:, 0] += 500.0
     refs[k0:, 1] += 0.05
     return refs
-
-
-def fig8a_refs(rig: Rig) -> np.ndarray:
-    try:
-        from pneutrack.scenarios import load_scenario
-
-        return load_scenario("fig8a", rig).references(rig)
-    except Exception:  # noqa: BLE001 - the lead's module may not have landed yet
-        return step_refs(rig, 5000, 500)
 
 
 def errors_after(res: SimResult | LoopResult, k0: int) -> tuple[float, float]:
@@ -293,7 +285,7 @@ def test_loop_against_server_process_tracks_fig8a_like_in_process(relaxed_server
     rig = Rig().with_overrides(safety=NO_LIMIT)
     plant = make_plant(rig, "rig")
     ctrl = build_controller(rig, "proposed")
-    refs = fig8a_refs(rig)
+    refs = load_scenario("fig8a", rig).references(rig)
     ref = simulate(plant, ctrl, refs, seed=3)
     be = UdpBackend(
         "127.0.0.1", relaxed_server.port, rig, timeout=0.2

@@ -35,7 +35,7 @@ def test_sine_starts_at_zero_and_has_its_amplitude(rig: Rig) -> None:
     sc = load_scenario("fig10b")
     t = np.arange(0, 8, 1e-3)
     d = sc.deviations(t)
-    assert d[t < 0.5].any() == False  # noqa: E712 - nothing before the start
+    assert not d[t < 0.5].any()  # nothing before the start
     np.testing.assert_allclose(np.abs(d[:, 0]).max(), 300.0, rtol=1e-6, atol=0)
     np.testing.assert_allclose(np.abs(d[:, 1]).max(), 0.04, rtol=1e-6, atol=0)
 
