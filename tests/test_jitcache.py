@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 from pneutrack._jitcache import KERNEL_SOURCES, ensure_fresh
 
 
@@ -35,5 +37,19 @@ def test_stale_cache_files_are_removed_once_per_source_change(tmp_path: Path) ->
     assert (pkg / "__pycache__" / "other.cpython-311.pyc").exists()
 
 
-def test_read_only_or_missing_sources_are_left_alone(tmp_path: Path) -> None:
+def test_read_only_or_missing_sources_are_left_alone(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     assert ensure_fresh(tmp_path / "nowhere") is False
+    # A read-only install (site-packages owned by another user): deleting fails. Simulated
+    # by unlink raising, since chmod does not stop root. Nothing raises, nothing is removed.
+    pkg = _package(tmp_path)
+    cached = pkg / "__pycache__" / "sim._loop-1.py311.nbi"
+    cached.write_bytes(b"x")
+
+    def refuse(self: Path, missing_ok: bool = False) -> None:
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr(Path, "unlink", refuse)
+    assert ensure_fresh(pkg) is False
+    assert cached.exists() and not (pkg / "__pycache__" / "pneutrack-kernels.stamp").exists()
