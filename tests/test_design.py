@@ -30,7 +30,7 @@ from pneutrack.params import Rig
 from pneutrack.plant import make_plant
 
 OMEGA = np.logspace(-1, 3, 300)  # 0.1 ... 1000 rad/s, the band of the acceptance criteria
-S = 1j * OMEGA
+S = (1j * OMEGA).astype(np.complex128)  # already complex128; astype tells the type checker
 TABLE1 = Rig()
 
 
@@ -313,8 +313,9 @@ def test_closed_loop_random(rig: Rig) -> None:
 @given(rigs())
 @PROPERTY
 def test_p_controller_refused_exactly_when_unstable(rig: Rig) -> None:
-    """The P baseline is not stable for every valid rig (e.g. halved P10, P20 lower K_E
-    and the damping of the x loop): closed_loop_check must refuse exactly those."""
+    """The P baseline is not stable for every valid rig (lower P10, P20 lower K_E and the
+    damping of the x loop): closed_loop_check must refuse exactly those. Both branches
+    run: 2 of the 20 derandomized rigs are unstable."""
     stable = bool(np.max(closed_loop(design(rig), "p").poles.real) < 0.0)
     if stable:
         assert closed_loop_check(design(rig), "p").max_real_pole < 0.0
@@ -385,7 +386,7 @@ def test_closed_loop_with_physical_linearization() -> None:
             B = np.vstack([lin.B @ r.D[:, :2], r.B[:, :2]])
             C = np.hstack([lin.C, np.zeros((2, r.order))])
             n = A.shape[0]
-            w = 1j * np.logspace(-1, 2, 50)
+            w = (1j * np.logspace(-1, 2, 50)).astype(np.complex128)
             T = np.array([C @ np.linalg.solve(sk * np.eye(n) - A, B) for sk in w])
             ref = eval_diag(design(TABLE1).H_YR, w)
             np.testing.assert_allclose(T[:, 0, 0], ref[:, 0, 0], rtol=0.05, atol=0)
@@ -483,32 +484,27 @@ def test_unknown_names_are_refused() -> None:
         build_controller(TABLE1, "pid")
     with pytest.raises(DesignError, match="allowed tustin, zoh"):
         build_controller(TABLE1, "proposed", method="foh")
+    d = design(TABLE1)
     for fn in (realize, continuous_controller, closed_loop, closed_loop_check):
         with pytest.raises(DesignError, match="unknown controller"):
-            fn(TABLE1, "lqr")
+            fn(d, "lqr")
     with pytest.raises(DesignError, match="unknown controller"):
         export_design(TABLE1, "x", "tustin", False)
 
 
 def test_too_slow_sampling_is_refused() -> None:
     rig = TABLE1.with_overrides(timing={"Ts": 0.05})
-    with pytest.raises(DesignError, match="unstable loop|departs from the continuous"):
+    with pytest.raises(DesignError, match="unstable loop|departs from the continuous") as exc:
         build_controller(rig, "proposed")
-    # The error is one line.
-    try:
-        build_controller(rig, "proposed")
-    except DesignError as exc:
-        assert "\n" not in str(exc)
+    assert "\n" not in str(exc.value)  # the error is one line
 
 
 def test_internal_instability_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
     """A plant that is not the one designed for makes the loop unstable: refused."""
     import pneutrack.loops as lmod
 
-    real = lmod.plant_ss
-
     def wrong_sign(p: Any) -> Any:
-        A, B, C = real(p)
+        A, B, C = plant_ss(p)  # pneutrack.linear's, the function loops imports
         return A, -B, C
 
     monkeypatch.setattr(lmod, "plant_ss", wrong_sign)
@@ -573,6 +569,7 @@ def test_describe_design_lists_everything() -> None:
         assert key in text, key
 
 
+@pytest.mark.integration
 def test_import_design_does_not_load_control() -> None:
     code = "import sys, pneutrack.design; assert 'control' not in sys.modules"
-    subprocess.run([sys.executable, "-c", code], check=True)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

@@ -81,14 +81,16 @@ def test_every_field_is_documented() -> None:
         ({"safety": {"x_soft_max": 0.5}}, "[safety] x_soft_max = 0.5"),
     ],
 )
-def test_bad_values_are_refused_naming_the_key(tables: dict, needle: str) -> None:
+def test_bad_values_are_refused_naming_the_key(
+    tables: dict[str, dict[str, object]], needle: str
+) -> None:
     with pytest.raises(ParameterError) as exc:
         Rig.from_mapping(tables)
     assert needle in str(exc.value)
     assert "\n" not in str(exc.value)
 
 
-def test_nothing_is_half_applied(tmp_path: Path) -> None:
+def test_nothing_is_half_applied() -> None:
     base = Rig()
     with pytest.raises(ParameterError):
         base.with_overrides(paper={"M": 3.0, "A2": 5.0})

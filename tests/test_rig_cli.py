@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import json
+import select
 import signal
 import subprocess
 import sys
@@ -13,6 +13,8 @@ import pytest
 
 from pneutrack._types import CHANNELS, LOOP_CHANNELS
 from pneutrack.results import read_json, read_log_csv
+
+pytestmark = pytest.mark.integration  # every test here runs the command in a child process
 
 
 def cmd(name: str, *args: str) -> list[str]:
@@ -116,9 +118,9 @@ def test_ctrl_c_leaves_valves_centred_and_log_readable(tmp_path: Path) -> None:
     )
     try:
         end = time.monotonic() + 60
+        log_csv = out / "log.csv"
         while time.monotonic() < end:  # wait (bounded) until samples reach the disk
-            log = out / "log.csv"
-            if log.exists() and log.read_text().count("\n") > 300:
+            if log_csv.exists() and log_csv.read_text().count("\n") > 300:
                 break
             time.sleep(0.05)
         else:
@@ -129,7 +131,7 @@ def test_ctrl_c_leaves_valves_centred_and_log_readable(tmp_path: Path) -> None:
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.wait()
+            proc.communicate(timeout=30)  # reaps the child and closes its pipes
     assert proc.returncode == 130, err
     man = read_json(out / "manifest.json")
     assert man["status"] == "interrupted"
@@ -139,7 +141,6 @@ def test_ctrl_c_leaves_valves_centred_and_log_readable(tmp_path: Path) -> None:
     )
     log = read_log_csv(out / "log.csv")
     assert 300 <= len(log) == man["samples"]
-    json.dumps(man)
 
 
 def test_run_against_rig_server_process(tmp_path: Path) -> None:
@@ -153,7 +154,11 @@ def test_run_against_rig_server_process(tmp_path: Path) -> None:
     )
     try:
         assert srv.stdout is not None
-        url = srv.stdout.readline().strip().rsplit(" ", 1)[1]
+        # Bounded: fail in 30 s rather than block on a server that never prints its address.
+        ready, _, _ = select.select([srv.stdout], [], [], 30.0)
+        line = srv.stdout.readline() if ready else ""
+        assert "listening on udp://" in line, f"rig server did not start: {line!r}"
+        url = line.strip().rsplit(" ", 1)[1]
         out = tmp_path / "run"
         p = subprocess.run(
             cmd("run", "--backend", url + "?timeout=0.2", "--scenario", "fig8a", "--fast",
@@ -169,7 +174,11 @@ def test_run_against_rig_server_process(tmp_path: Path) -> None:
         )
     finally:
         srv.send_signal(signal.SIGINT)
-        srv.communicate(timeout=10)
+        try:
+            srv.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            srv.kill()
+            srv.communicate(timeout=10)
     assert srv.returncode == 0
 
 

@@ -4,12 +4,14 @@ against a rig server in a second process (loopback, every wait bounded by a time
 from __future__ import annotations
 
 import os
+import select
 import signal
 import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,9 +19,9 @@ import pytest
 from pneutrack._types import LOOP_CHANNELS
 from pneutrack.discrete import build_controller
 from pneutrack.params import Rig
-from pneutrack.plant import make_plant
-from pneutrack.results import read_log_csv
-from pneutrack.rig import FakeClock, MonotonicClock, run_loop
+from pneutrack.plant import Plant, make_plant
+from pneutrack.results import SimResult, read_log_csv
+from pneutrack.rig import FakeClock, LoopResult, MonotonicClock, run_loop
 from pneutrack.rig.faults import UdpFaultProxy
 from pneutrack.rig.log import ChunkedLog
 from pneutrack.rig.protocol import (
@@ -31,6 +33,7 @@ from pneutrack.rig.protocol import (
     HELLO,
     SAFE,
     STATE,
+    Frame,
     FrameError,
     decode,
     encode,
@@ -38,6 +41,7 @@ from pneutrack.rig.protocol import (
 from pneutrack.rig.sim import SimBackend
 from pneutrack.rig.udp_client import UdpBackend, parse_udp_url
 from pneutrack.rig.udp_server import RigServer
+from pneutrack.scenarios import load_scenario
 from pneutrack.sim import simulate
 
 NO_LIMIT = {"ref_rate_x": 1e9, "ref_rate_F": 1e12}
@@ -49,6 +53,8 @@ def server_cmd(*args: str) -> list[str]:
 
 
 class Server:
+    """``pneutrack rig-server --port 0 ARGS`` in a child process, on an ephemeral port."""
+
     def __init__(self, *args: str) -> None:
         self.proc = subprocess.Popen(
             server_cmd("--port", "0", *args),
@@ -57,20 +63,25 @@ class Server:
             text=True,
         )
         assert self.proc.stdout is not None
-        line = self.proc.stdout.readline()  # bounded: the fixture's timeout kills a hung one
-        assert "listening on udp://" in line, line + (
-            self.proc.stderr.read() if self.proc.stderr else ""
-        )
+        # Bounded: a server that hangs before printing its address fails the test in 30 s
+        # instead of blocking readline() forever (no pipe data is buffered before select).
+        ready, _, _ = select.select([self.proc.stdout], [], [], 30.0)
+        line = self.proc.stdout.readline() if ready else ""
+        if "listening on udp://" not in line:
+            self.proc.kill()
+            _, err = self.proc.communicate(timeout=5)
+            pytest.fail(f"rig server did not start: {line!r}\n{err}")
         self.port = int(line.rsplit(":", 1)[1])
 
     def stop(self) -> None:
+        """SIGINT, then SIGKILL after 5 s; communicate() also closes the pipes."""
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=5)
+        try:
+            self.proc.communicate(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.communicate(timeout=5)
 
 
 @pytest.fixture()
@@ -103,16 +114,7 @@ def step_refs(rig: Rig, n: int, k0: int = 200) -> np.ndarray:
     return refs
 
 
-def fig8a_refs(rig: Rig) -> np.ndarray:
-    try:
-        from pneutrack.scenarios import load_scenario
-
-        return load_scenario("fig8a", rig).references(rig)
-    except Exception:  # noqa: BLE001 - the lead's module may not have landed yet
-        return step_refs(rig, 5000, 500)
-
-
-def errors_after(res, k0: int) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+def errors_after(res: SimResult | LoopResult, k0: int) -> tuple[float, float]:
     """RMS tracking errors (true outputs) after sample k0 [N, m]."""
     e_f = res["F_ref"][k0:] - res["F"][k0:]
     e_x = res["x_ref"][k0:] - res["x"][k0:]
@@ -143,7 +145,7 @@ def test_frames_round_trip_and_sizes() -> None:
         (lambda b: b"XXXX" + b[4:], "CRC"),
     ],
 )
-def test_damaged_frames_are_rejected(mangle, match: str) -> None:  # type: ignore[no-untyped-def]
+def test_damaged_frames_are_rejected(mangle: Callable[[bytes], bytes], match: str) -> None:
     with pytest.raises(FrameError, match=match):
         decode(mangle(encode(COMMAND, 1, 0, (2048, 2048))))
 
@@ -180,23 +182,25 @@ def test_parse_udp_url() -> None:
 # --- server rules, in-process without sockets ---------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def rig_plant():  # type: ignore[no-untyped-def]
-    rig = Rig()
-    return rig, make_plant(rig, "rig")
+def reply(srv: RigServer, data: bytes, addr: tuple[str, int], now: float) -> Frame:
+    """The server's decoded answer to ``data``; fails if the server drops it."""
+    out = srv.handle(data, addr, now)
+    assert out is not None, "the server dropped a datagram it should answer"
+    return decode(out)
 
 
-def test_server_drops_stale_duplicate_out_of_window_foreign_and_malformed(rig_plant) -> None:  # type: ignore[no-untyped-def]
-    _, plant = rig_plant
-    srv = RigServer(plant, port=0, max_gap=50)
+def test_server_drops_stale_duplicate_out_of_window_foreign_and_malformed(
+    rig_plant: Plant,
+) -> None:
+    srv = RigServer(rig_plant, port=0, max_gap=50)
     try:
         a, b = ("10.0.0.1", 1), ("10.0.0.2", 2)
-        assert decode(srv.handle(encode(HELLO, 0, FLAG_RESET), a, 0.0)).seq == 0  # type: ignore[arg-type]
-        r = decode(srv.handle(encode(COMMAND, 0, 0, (3000, 1000)), a, 0.0))  # type: ignore[arg-type]
+        assert reply(srv, encode(HELLO, 0, FLAG_RESET), a, 0.0).seq == 0
+        r = reply(srv, encode(COMMAND, 0, 0, (3000, 1000)), a, 0.0)
         assert r.seq == 1 and r.payload[2:4] == (3000, 1000)
         assert srv.handle(encode(COMMAND, 0, 0, (4095, 0)), a, 0.0) is None  # duplicate
         # Lost commands 1, 2: command 3 first holds (3000, 1000) over samples 1, 2.
-        r = decode(srv.handle(encode(COMMAND, 3, 0, (2500, 2500)), a, 0.0))  # type: ignore[arg-type]
+        r = reply(srv, encode(COMMAND, 3, 0, (2500, 2500)), a, 0.0)
         assert r.seq == 4 and srv.vrig.k == 4
         assert srv.handle(encode(COMMAND, 2, 0, (0, 0)), a, 0.0) is None  # reordered, late
         assert srv.handle(encode(COMMAND, 500, 0, (0, 0)), a, 0.0) is None  # out of window
@@ -211,15 +215,14 @@ def test_server_drops_stale_duplicate_out_of_window_foreign_and_malformed(rig_pl
         srv.close()
 
 
-def test_server_catch_up_equals_holding_the_command(rig_plant) -> None:  # type: ignore[no-untyped-def]
-    _, plant = rig_plant
-    srv = RigServer(plant, port=0, seed=5)
-    ref = SimBackend(plant, seed=5, n_samples=100)
+def test_server_catch_up_equals_holding_the_command(rig_plant: Plant) -> None:
+    srv = RigServer(rig_plant, port=0, seed=5)
+    ref = SimBackend(rig_plant, seed=5, n_samples=100)
     try:
         a = ("h", 1)
         srv.handle(encode(HELLO, 0, FLAG_RESET), a, 0.0)
         srv.handle(encode(COMMAND, 0, 0, (3000, 1500)), a, 0.0)
-        r = decode(srv.handle(encode(COMMAND, 5, 0, (2000, 2000)), a, 0.0))  # type: ignore[arg-type]
+        r = reply(srv, encode(COMMAND, 5, 0, (2000, 2000)), a, 0.0)
         ref.configure()
         ref.activate()
         for k, counts in enumerate([(3000, 1500)] * 5 + [(2000, 2000)]):
@@ -230,9 +233,8 @@ def test_server_catch_up_equals_holding_the_command(rig_plant) -> None:  # type:
         srv.close()
 
 
-def test_server_watchdog_centres_latches_and_refuses_until_reset(rig_plant) -> None:  # type: ignore[no-untyped-def]
-    _, plant = rig_plant
-    srv = RigServer(plant, port=0, watchdog=0.02)
+def test_server_watchdog_centres_latches_and_refuses_until_reset(rig_plant: Plant) -> None:
+    srv = RigServer(rig_plant, port=0, watchdog=0.02)
     try:
         a = ("h", 1)
         c = srv.cal.centre_counts
@@ -242,14 +244,14 @@ def test_server_watchdog_centres_latches_and_refuses_until_reset(rig_plant) -> N
         assert not srv.check_watchdog(100.019)
         assert srv.check_watchdog(100.021)
         assert srv.held == (c, c) and srv.counters["watchdog_trips"] == 1
-        r = decode(srv.handle(encode(COMMAND, 1, 0, (4000, 100)), a, 100.03))  # type: ignore[arg-type]
+        r = reply(srv, encode(COMMAND, 1, 0, (4000, 100)), a, 100.03)
         assert r.flags & FLAG_WATCHDOG and r.flags & FLAG_SAFE and srv.held == (c, c)
         assert srv.counters["rejected"] == 1
         srv.handle(encode(HELLO, 0, FLAG_RESET), a, 100.04)
-        r = decode(srv.handle(encode(COMMAND, 0, 0, (4000, 100)), a, 100.05))  # type: ignore[arg-type]
+        r = reply(srv, encode(COMMAND, 0, 0, (4000, 100)), a, 100.05)
         assert not r.flags & FLAG_WATCHDOG and srv.held == (4000, 100)
         # SAFE centres and disarms: no watchdog trip afterwards.
-        r = decode(srv.handle(encode(SAFE, 1), a, 100.05))  # type: ignore[arg-type]
+        r = reply(srv, encode(SAFE, 1), a, 100.05)
         assert r.flags & FLAG_SAFE and not srv.check_watchdog(200.0)
     finally:
         srv.close()
@@ -258,6 +260,7 @@ def test_server_watchdog_centres_latches_and_refuses_until_reset(rig_plant) -> N
 # --- against a server process ---------------------------------------------------------------
 
 
+@pytest.mark.integration
 def test_server_process_watchdog_on_wall_time(server: Server) -> None:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.settimeout(2.0)
@@ -276,12 +279,13 @@ def test_server_process_watchdog_on_wall_time(server: Server) -> None:
         s.close()
 
 
+@pytest.mark.integration
 def test_loop_against_server_process_tracks_fig8a_like_in_process(relaxed_server: Server) -> None:
     """Lockstep on a fake client clock: with no frame lost the run equals simulate()."""
     rig = Rig().with_overrides(safety=NO_LIMIT)
     plant = make_plant(rig, "rig")
     ctrl = build_controller(rig, "proposed")
-    refs = fig8a_refs(rig)
+    refs = load_scenario("fig8a", rig).references(rig)
     ref = simulate(plant, ctrl, refs, seed=3)
     be = UdpBackend(
         "127.0.0.1", relaxed_server.port, rig, timeout=0.2
@@ -300,6 +304,7 @@ def test_loop_against_server_process_tracks_fig8a_like_in_process(relaxed_server
     assert e_udp[1] == pytest.approx(e_ref[1], rel=0.05, abs=5e-5)
 
 
+@pytest.mark.integration
 def test_loop_against_server_process_in_real_time(relaxed_server: Server) -> None:
     """Two seconds on the wall clock at 1 kHz (watchdog relaxed: the test machine is shared)."""
     rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
@@ -311,9 +316,10 @@ def test_loop_against_server_process_in_real_time(relaxed_server: Server) -> Non
     assert res["x"][-1] == pytest.approx(refs[-1, 1], abs=5e-3)
 
 
+@pytest.mark.integration
 def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
-    relaxed_server: Server, tmp_path
-) -> None:  # type: ignore[no-untyped-def]
+    relaxed_server: Server, tmp_path: Path
+) -> None:
     rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
     refs = step_refs(rig, 5000, 100)
     # 40 consecutive silent samples (~40 ms at 1 kHz) declare the server dead: inside the
@@ -353,22 +359,25 @@ def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
     np.testing.assert_array_equal(back.data, res.data)
 
 
+@pytest.mark.integration
 def test_lossy_link_is_counted_and_the_loop_stays_stable() -> None:
     """5 % loss each way plus corruption, duplication and reordering, through a proxy."""
+    rig = Rig().with_overrides(safety=NO_LIMIT)
+    plant = make_plant(rig, "rig")
+    ctrl = build_controller(rig, "proposed")
+    refs = step_refs(rig, 3000, 300)
+    ref = simulate(plant, ctrl, refs, seed=3)
     srv = Server("--seed", "3", "--watchdog-ms", "200")  # loose: the test machine is shared
-    proxy = UdpFaultProxy(
-        ("127.0.0.1", srv.port), loss=0.05, corrupt=0.02, duplicate=0.02, reorder=0.02, seed=11
-    ).start()
     try:
-        rig = Rig().with_overrides(safety=NO_LIMIT)
-        plant = make_plant(rig, "rig")
-        ctrl = build_controller(rig, "proposed")
-        refs = step_refs(rig, 3000, 300)
-        ref = simulate(plant, ctrl, refs, seed=3)
-        be = UdpBackend(*proxy.address, rig, timeout=5e-3, max_missed=10)
-        res = run_loop(be, ctrl, refs, rig=rig, clock=FakeClock())
+        proxy = UdpFaultProxy(
+            ("127.0.0.1", srv.port), loss=0.05, corrupt=0.02, duplicate=0.02, reorder=0.02, seed=11
+        ).start()
+        try:
+            be = UdpBackend(*proxy.address, rig, timeout=5e-3, max_missed=10)
+            res = run_loop(be, ctrl, refs, rig=rig, clock=FakeClock())
+        finally:
+            proxy.stop()
     finally:
-        proxy.stop()
         srv.stop()
     assert res.status == "completed", res.status
     cnt = res.backend["counters"]

@@ -45,6 +45,7 @@ from __future__ import annotations
 import gc
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -96,10 +97,10 @@ class LoopResult:
     trip: Trip | None
     samples_planned: int
     timing: TimingStats
-    interlocks: JsonDict
-    backend: JsonDict
+    interlocks: dict[str, Any]  # JSON-ready: limits, trips, rate-limited samples
+    backend: dict[str, Any]  # JSON-ready: name, counters, lifecycle events
     channels: tuple[str, ...] = LOOP_CHANNELS
-    meta: JsonDict = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> Array:
         return self.data[:, self.channels.index(name)]

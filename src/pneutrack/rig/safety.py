@@ -71,7 +71,7 @@ class Trip:
     interlock: str
     sample: int
     t: float
-    values: JsonDict = field(default_factory=dict)
+    values: dict[str, float | int | str] = field(default_factory=dict)
 
     def describe(self) -> str:
         """One line: interlock, time and values."""
