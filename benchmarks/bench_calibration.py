@@ -2,8 +2,8 @@
 
 Run ``python benchmarks/bench_calibration.py [--reps N]``. Prints medians of:
 
-1. ``make_plant(rig, "rig")`` for a new rig each repetition (the compiled Newton
-   equilibria inside the compiled calibration fixed point), against the former solver,
+1. ``make_plant(rig, "rig")`` for a new rig each repetition (Newton equilibria in Python
+   around the compiled flow law, inside the calibration fixed point), against the former solver,
    :func:`pneutrack.plant.reference.make_plant_fsolve` (scipy's fsolve per cylinder inside
    the same fixed point in Python), measured alternately in the same run, and their ratio.
    Each repetition uses a rig never seen before (``dataclasses.replace`` of ``paper.B``),
@@ -40,7 +40,7 @@ t2 = time.perf_counter()
 print(t1 - t0, t2 - t1)
 """
 BUILDS = {
-    "compiled": "pneutrack.plant.make_plant(load_rig(None), 'rig')",
+    "newton": "pneutrack.plant.make_plant(load_rig(None), 'rig')",
     # The former make_plant imported scipy.optimize on its first call: so does this.
     "fsolve": "from pneutrack.plant.reference import make_plant_fsolve\n"
     "make_plant_fsolve(load_rig(None))",
@@ -91,16 +91,16 @@ def main() -> None:
     args = ap.parse_args()
     rig = load_rig(None)
     builders: dict[str, Callable[[Rig], Plant]] = {
-        "compiled": lambda r: make_plant(r, "rig"),
+        "newton": lambda r: make_plant(r, "rig"),
         "fsolve": make_plant_fsolve,
     }
     alternate(builders, rig, 3)  # warm up: kernels loaded, scipy.optimize imported
     times = alternate(builders, rig, max(args.reps, 20))
     med = {name: statistics.median(t) for name, t in times.items()}
-    print(f"make_plant(rig, 'rig') for a new rig, median of {len(times['compiled'])}:")
+    print(f"make_plant(rig, 'rig') for a new rig, median of {len(times['newton'])}:")
     for name, t in times.items():
         print(f"  {name:9s} {1e6 * med[name]:9.1f} us   (min {1e6 * min(t):.1f} us)")
-    print(f"  ratio fsolve / compiled: {med['fsolve'] / med['compiled']:.1f}")
+    print(f"  ratio fsolve / newton: {med['fsolve'] / med['newton']:.1f}")
     print(f"\nfresh processes (numba cache warm), median of {args.fresh}:")
     for name, build in BUILDS.items():
         imp, first = fresh_process(build, args.fresh)

@@ -24,8 +24,6 @@ KERNEL_SOURCES = (
     "plant/packed.py",
     "plant/valves.py",
     "plant/kernels.py",
-    "plant/equilibrium.py",
-    "plant/calibration.py",
     "discrete.py",
     "sensors.py",
     "sampled.py",

@@ -22,8 +22,8 @@ One home per equation:
 ``packed``                 the packed parameter vector the compiled kernels read
 ``valves``                 Eqs. (7)-(10), ISO 6358 orifices, spool dynamics (compiled)
 ``kernels``                Eqs. (1)-(6), friction, RK4, the stick-slip step (compiled)
-``equilibrium``            equilibria holding (x0, F0): closed form, compiled Newton
-``calibration``            the rig's valve calibration (compiled fixed point)
+``equilibrium``            equilibria holding (x0, F0): closed form, Newton on the flow law
+``calibration``            the rig's valve calibration (a fixed point on the flow law)
 ``reference``              the former fsolve calibration, for verification only
 =========================  ==================================================================
 

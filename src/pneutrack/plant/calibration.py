@@ -5,7 +5,9 @@ only their linearization, Eqs. (7)-(10). :func:`calibrate_valves` chooses the ma
 conductances C_a, C_b and the centre leakage C_leak from the one-sided port gains at given
 chamber pressures; :func:`calibrated_rig` then iterates to the fixed point at which the
 small-signal gains seen at the rig's own equilibrium (:mod:`pneutrack.plant.equilibrium`)
-equal Table 1's exactly. The iteration is compiled, so a new rig costs well under 1 ms.
+equal Table 1's exactly. The iteration is plain Python around the one compiled flow law
+(:func:`pneutrack.plant.valves.chamber_flows_rig`): a new rig costs about 1.5 ms, and a
+fresh install compiles only the flow law for it (about 2 s), not a solver of its own.
 
 References
 ----------
@@ -17,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from pneutrack.errors import ParameterError
@@ -74,10 +75,7 @@ class ValveCalibration:
     k_q: dict[str, float] = field(default_factory=dict)
 
 
-@njit(cache=True)
-def _unit_gains(
-    pp: Array, P1: float, P2: float
-) -> tuple[float, float, float, float, float, float]:  # pragma: no cover - compiled
+def _unit_gains(pp: Array, P1: float, P2: float) -> tuple[float, float, float, float, float, float]:
     """Per unit conductance: psi(P_s, P1), psi(P1, P_atm), psi(P_s, P2), psi(P2, P_atm)
     [kg/s per m^3/(s Pa)] and the leakage's k_p(P1), k_p(P2) (central differences)."""
     ps = pp[I_PS]
@@ -153,8 +151,7 @@ def calibrate_valves(
     return ValveCalibration(C_a=C_a, C_b=C_b, C_leak=C_leak, port_gains=gains, k_p=kp)
 
 
-@njit(cache=True)
-def small_signal_gains(pp: Array, P: Array, u0: Array) -> tuple[Array, Array]:  # pragma: no cover
+def small_signal_gains(pp: Array, P: Array, u0: Array) -> tuple[Array, Array]:
     """Flow gains k_q [(kg/s)/V] and flow-pressure coefficients k_p [(kg/s)/Pa] per chamber.
 
     Central differences of the rig's port flows at chamber pressures P (4,) and spool
@@ -192,10 +189,9 @@ def small_signal_gains(pp: Array, P: Array, u0: Array) -> tuple[Array, Array]:  
     return kq, kp
 
 
-@njit(cache=True)
 def _fixed_point(
     pp: Array, F0: float, C: Array, P: Array, u0: Array, kq: Array, kp: Array, info: Array
-) -> int:  # pragma: no cover - compiled
+) -> int:
     """The fixed point of :func:`calibrated_rig`: C (3,) in/out, the rest out.
 
     Returns ``EQ_OK``, a failure status of :func:`equilibrium_rig`, or ``FP_NOT_CONVERGED``.

@@ -7,7 +7,8 @@ friction F_b = F_a; with Eq. (6) F = F_a + F_b = F0, so each cylinder carries F0
 
 The paper plant's flows, Eqs. (7)-(10), are linear and give :func:`equilibrium_paper` in
 closed form. The rig's orifice flows (:func:`pneutrack.plant.valves.chamber_flows_rig`)
-are solved per cylinder by a compiled damped Newton method (:func:`equilibrium_rig`).
+are solved per cylinder by a damped Newton method (:func:`equilibrium_rig`), in Python
+around the compiled flow law.
 
 References
 ----------
@@ -19,7 +20,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from pneutrack.params import Rig
@@ -73,8 +73,7 @@ def equilibrium_paper(rig: Rig) -> tuple[Array, Array]:
     return P, u0
 
 
-@njit(cache=True)
-def residual(pp: Array, c_max: float, F0: float, z: Array, r: Array) -> float:  # pragma: no cover
+def residual(pp: Array, c_max: float, F0: float, z: Array, r: Array) -> float:
     """Scaled equilibrium equations of one rig cylinder at z, into r (3,); returns max |r|.
 
     ``r = (G_1 / (k_p0 1e5 Pa), G_2 / (k_p0 1e5 Pa), (A1 P_1 - A2 P_2 - F0/2) / 100 N)``:
@@ -96,8 +95,7 @@ def residual(pp: Array, c_max: float, F0: float, z: Array, r: Array) -> float:  
     return worst
 
 
-@njit(cache=True)
-def _solve3(J: Array, b: Array, x: Array) -> bool:  # pragma: no cover - compiled
+def _solve3(J: Array, b: Array, x: Array) -> bool:
     """Solve J x = b (3x3) by Gaussian elimination with partial pivoting (J, b overwritten).
 
     False if J is singular (a zero pivot: inside the dead band the command column is zero)
@@ -129,10 +127,7 @@ def _solve3(J: Array, b: Array, x: Array) -> bool:  # pragma: no cover - compile
     return True
 
 
-@njit(cache=True)
-def newton(
-    pp: Array, c_max: float, F0: float, u_start: float, z: Array
-) -> float:  # pragma: no cover - compiled
+def newton(pp: Array, c_max: float, F0: float, u_start: float, z: Array) -> float:
     """Damped Newton on one cylinder's equilibrium from (P10, P20, u_start); z (3,) out.
 
     Jacobian by central differences of :func:`residual`; each step is halved until the sum
@@ -208,10 +203,7 @@ def newton(
     return norm
 
 
-@njit(cache=True)
-def equilibrium_rig(
-    pp: Array, F0: float, P: Array, u0: Array, info: Array
-) -> int:  # pragma: no cover - compiled
+def equilibrium_rig(pp: Array, F0: float, P: Array, u0: Array, info: Array) -> int:
     """Solve, per rig cylinder, G_1 = G_2 = 0 and A1 P_1 - A2 P_2 = F0/2 for (P_1, P_2, u).
 
     Parameters
