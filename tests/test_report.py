@@ -27,7 +27,7 @@ def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("report")
     reproduce(
         out, scenarios=["fig7a", "fig10a"], controllers=["p", "proposed"], duration=1.5,
-        jobs=1, extras=False,
+        jobs=1, extras=False, svg=True,
     )  # fmt: skip
     return out
 
@@ -52,6 +52,22 @@ def test_figures_are_png_and_svg(tree: Path) -> None:
         svg = stem.with_suffix(".svg").read_text(encoding="utf-8")
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
         assert "<svg" in svg[:2000]
+
+
+def test_svg_is_written_on_request_and_a_stale_one_removed(tmp_path: Path) -> None:
+    """PNG always (the reports embed it); SVG only with svg=True, and a later PNG-only save
+    removes the SVG of an earlier one, so no figure on disk disagrees with its data."""
+    from matplotlib.figure import Figure
+
+    from pneutrack.report import figures as fg
+
+    fig = Figure()
+    fig.subplots().plot([0.0, 1.0], [0.0, 1.0])
+    stem = tmp_path / "figure"
+    assert set(fg.save(fig, stem, svg=True)) == {"png", "svg"}
+    assert stem.with_suffix(".svg").is_file()
+    assert set(fg.save(fig, stem)) == {"png"}
+    assert stem.with_suffix(".png").is_file() and not stem.with_suffix(".svg").exists()
 
 
 def test_html_is_self_contained(tree: Path) -> None:

@@ -101,7 +101,7 @@ def test_simulate_dir_metrics_equal_run_metrics_of_the_log(
 
 def test_simulate_dir_figure_and_self_contained_html(sim_dir: Path, tmp_path: Path) -> None:
     d = _copy(sim_dir, tmp_path)
-    assert cli.main(["report", str(d)]) == 0
+    assert cli.main(["report", "--svg", str(d)]) == 0
     png = (d / "figure.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
     assert "<svg" in (d / "figure.svg").read_text(encoding="utf-8")[:2000]

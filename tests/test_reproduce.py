@@ -66,14 +66,15 @@ def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
     runs = ["fig7a/p", "fig7a/proposed", "fig8a/p", "fig8a/proposed", "fig7a-F-only/p",
             "fig7a-x-only/proposed", "fig8a-anti-windup/proposed"]  # fmt: skip
     for key in runs:
-        for f in RUN_FILES + ("figure.png", "figure.svg"):
+        for f in RUN_FILES + ("figure.png",):
             assert (out / key / f).is_file(), f"{key}/{f}"
+        assert not (out / key / "figure.svg").exists()  # SVG only with svg=True
     for f in (
         "metrics.json",
         "summary.md",
         "report.html",
         "fig7a/overlay.png",
-        "figures/decoupling.svg",
+        "figures/decoupling.png",
     ):
         assert (out / f).is_file(), f
     summary = read_json(out / "metrics.json")

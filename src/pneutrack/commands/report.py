@@ -40,6 +40,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="keep the figures on disk, rebuild only metrics.json, summary.md and report.html",
     )  # fmt: skip
     p.add_argument(
+        "--svg", action="store_true",
+        help="also write the figures as SVG (PNG only by default; the report embeds PNG)",
+    )  # fmt: skip
+    p.add_argument(
         "--recompute", action="store_true",
         help="recompute every run's metrics.json from log.csv and scenario.toml "
         "(always done for a single run directory)",
@@ -65,7 +69,7 @@ def _run_single(args: argparse.Namespace, d: Path) -> int:
 
     from pneutrack.report.run_report import rebuild_run, text_summary
 
-    summary = rebuild_run(d, figures=args.figures)
+    summary = rebuild_run(d, figures=args.figures, svg=args.svg)
     print(text_summary(summary))
     print(f"\nrebuilt one run -> {d / 'report.html'}", file=sys.stderr)
     return 0
@@ -87,7 +91,9 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError(_not_a_report_dir(d))
     t0 = time.perf_counter()
     jobs = args.jobs if args.jobs is not None else default_jobs()
-    summary = rebuild(args.dir, jobs=jobs, figures=args.figures, recompute=args.recompute)
+    summary = rebuild(
+        args.dir, jobs=jobs, figures=args.figures, recompute=args.recompute, svg=args.svg
+    )
     print(text_summary(summary))
     print(
         f"\nrebuilt {len(summary.runs)} runs in {time.perf_counter() - t0:.1f} s -> "

@@ -55,6 +55,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--duration", type=positive_float, default=None, metavar="S",
         help="override every scenario's duration [s] (quick looks; steady windows are clipped)",
     )  # fmt: skip
+    p.add_argument(
+        "--svg", action="store_true",
+        help="also write every figure as SVG (PNG only by default; the report embeds PNG)",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -99,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
     summary = reproduce(
         args.out, rig, plant=args.plant, seed=args.seed, jobs=jobs, scenarios=args.scenarios,
         controllers=args.controllers, duration=args.duration, command=args.argv, progress=progress,
+        svg=args.svg,
     )  # fmt: skip
     wall = time.perf_counter() - t0
     print(text_summary(summary))

@@ -264,18 +264,25 @@ def decoupling_figure(
     return fig
 
 
-def render(fig: Figure) -> dict[str, bytes]:
-    """PNG and SVG bytes of ``fig``: ``{"png": ..., "svg": ...}``."""
+def render(fig: Figure, formats: Sequence[str] = ("png", "svg")) -> dict[str, bytes]:
+    """The bytes of ``fig`` in each of ``formats``: ``{"png": ..., "svg": ...}``."""
     out: dict[str, bytes] = {}
-    for fmt in ("png", "svg"):
+    for fmt in formats:
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=_DPI, metadata={"Date": None} if fmt == "svg" else None)
         out[fmt] = buf.getvalue()
     return out
 
 
-def save(fig: Figure, stem: str | Path) -> dict[str, Path]:
-    """Render ``fig`` and write ``stem.png`` and ``stem.svg`` atomically."""
-    data = render(fig)
+def save(fig: Figure, stem: str | Path, *, svg: bool = False) -> dict[str, Path]:
+    """Render ``fig`` and write ``stem.png`` (and ``stem.svg`` with ``svg``) atomically.
+
+    PNG is what the reports embed; the SVG copy (vector, for papers) doubles the drawing
+    time, so it is written on request only. Without ``svg`` an SVG left by an earlier run is
+    removed, so a directory never holds a figure that no longer matches its data.
+    """
     stem = Path(stem)
+    data = render(fig, ("png", "svg") if svg else ("png",))
+    if not svg:
+        stem.with_suffix(".svg").unlink(missing_ok=True)
     return {fmt: atomic_write_bytes(stem.with_suffix(f".{fmt}"), b) for fmt, b in data.items()}

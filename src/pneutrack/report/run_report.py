@@ -51,7 +51,7 @@ __all__ = [
 ]
 
 
-def _draw(run: RunDir, s: RunReport) -> str:
+def _draw(run: RunDir, s: RunReport, svg: bool = False) -> str:
     from pneutrack.report import figures as fg
 
     title = s.title
@@ -61,11 +61,11 @@ def _draw(run: RunDir, s: RunReport) -> str:
     if s.trip is not None and s.trip.t is not None:
         for ax in fig.axes:
             ax.axvline(float(s.trip.t), color="#b3261e", ls=":", lw=1.2)
-    fg.save(fig, run.path / "figure")
+    fg.save(fig, run.path / "figure", svg=svg)
     return "figure.png"
 
 
-def rebuild_run(path: str | Path, *, figures: bool = True) -> RunReport:
+def rebuild_run(path: str | Path, *, figures: bool = True, svg: bool = False) -> RunReport:
     """Rebuild ``metrics.json``, the figure and ``report.html`` of one run directory.
 
     Parameters
@@ -101,7 +101,7 @@ def rebuild_run(path: str | Path, *, figures: bool = True) -> RunReport:
     write_json(mpath, m.to_dict())
     summary = run_report(run, m)
     if figures and len(run.result) > 0:
-        summary = replace(summary, figure=_draw(run, summary))
+        summary = replace(summary, figure=_draw(run, summary, svg))
     elif (run.path / "figure.png").is_file():
         summary = replace(summary, figure="figure.png")
     atomic_write_text(run.path / "report.html", render_run_html(summary))

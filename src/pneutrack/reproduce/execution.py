@@ -97,7 +97,12 @@ def record_of(result: SimResult, spec: RunSpec, rig: Rig) -> RunRecord:
 
 
 def execute(
-    spec: RunSpec, rig: Rig, out: str, command: Sequence[str] | None, figures: bool = True
+    spec: RunSpec,
+    rig: Rig,
+    out: str,
+    command: Sequence[str] | None,
+    figures: bool = True,
+    svg: bool = False,
 ) -> RunOutcome:
     """Simulate one run and write its directory (worker entry point, picklable arguments).
 
@@ -147,13 +152,13 @@ def execute(
     )
     write_json(d / "metrics.json", record.to_dict())
     if figures:
-        run_figure(result, record, d)
+        run_figure(result, record, d, svg)
     responses = step_responses(result, record.metrics.steps)
     return RunOutcome(spec, record, str(d), time.perf_counter() - t0, result, responses)
 
 
-def run_figure(result: SimResult, record: RunRecord, d: Path) -> None:
-    """The run's figure, ``d/figure.png|svg``."""
+def run_figure(result: SimResult, record: RunRecord, d: Path, svg: bool = False) -> None:
+    """The run's figure, ``d/figure.png`` (and ``.svg`` with ``svg``)."""
     from pneutrack.report import figures as fg
 
     fig = fg.run_figure(
@@ -162,7 +167,7 @@ def run_figure(result: SimResult, record: RunRecord, d: Path) -> None:
         controller=record.controller,
         steady=record.metrics.steady_windows,
     )
-    fg.save(fig, d / "figure")
+    fg.save(fig, d / "figure", svg=svg)
 
 
 def overlay(
@@ -171,16 +176,17 @@ def overlay(
     title: str,
     results: Mapping[str, SimResult],
     steady: Sequence[tuple[float, float]],
+    svg: bool = False,
 ) -> str:
     """Worker: the per-scenario overlay figure of every controller's log."""
     from pneutrack.report import figures as fg
 
     base = Path(out) / scenario
-    fg.save(fg.overlay_figure(results, title=title, steady=steady), base / "overlay")
+    fg.save(fg.overlay_figure(results, title=title, steady=steady), base / "overlay", svg=svg)
     return str(base / "overlay.png")
 
 
-def design_figures(out: str, rig: Rig, controllers: Sequence[str]) -> str:
+def design_figures(out: str, rig: Rig, controllers: Sequence[str], svg: bool = False) -> str:
     """Worker: controllers' and closed loops' frequency responses with H(s)."""
     from pneutrack.design import design
     from pneutrack.loops import frequency_response
@@ -196,12 +202,30 @@ def design_figures(out: str, rig: Rig, controllers: Sequence[str]) -> str:
         return np.diagonal(m, axis1=1, axis2=2)
 
     fdir = Path(out) / "figures"
-    fg.save(fg.controller_figure(frs), fdir / "controllers")
+    fg.save(fg.controller_figure(frs), fdir / "controllers", svg=svg)
     fg.save(
         fg.decoupling_figure(frs, H_YR=diag(eval_diag(d.H_YR, s)), Hm=diag(eval_diag(d.Hm, s))),
         fdir / "decoupling",
+        svg=svg,
     )
     return str(fdir)
+
+
+def warm_up(rig: Rig, plant: str) -> None:
+    """Compile (or load from numba's cache) every kernel a run needs, in this process.
+
+    Called before the pool forks its workers: they inherit the compiled code instead of
+    each compiling (or loading) the same kernels. A two-sample run of the proposed
+    controller reaches the simulator loop, the plant and the controller kernel; building
+    the plant reaches the valve calibration's flow law.
+    """
+    from pneutrack.discrete import build_controller
+    from pneutrack.plant import make_plant
+    from pneutrack.sim import simulate
+
+    p = make_plant(rig, plant)
+    ref = np.array([[rig.paper.F0, rig.paper.x0]] * 2)
+    simulate(p, build_controller(rig, "proposed"), ref)
 
 
 def pool(jobs: int) -> ProcessPoolExecutor | None:
@@ -244,6 +268,7 @@ def reproduce(
     extras: bool = True,
     command: Sequence[str] | None = None,
     progress: Progress | None = None,
+    svg: bool = False,
 ) -> ReproduceSummary:
     """Run the reproduction and write the tree of :mod:`pneutrack.reproduce`.
 
@@ -264,6 +289,8 @@ def reproduce(
         Command line recorded in every manifest.
     progress : callable, optional
         ``progress(done, total, outcome)`` after each finished run.
+    svg : bool
+        Also write every figure as SVG (PNG only by default: the report embeds PNG).
 
     Returns
     -------
@@ -280,17 +307,20 @@ def reproduce(
     outp = Path(out)
     outp.mkdir(parents=True, exist_ok=True)
     cmd = list(command) if command is not None else None
-    ex = pool(min(jobs, len(specs)))
+    n_jobs = min(jobs, len(specs))
+    if n_jobs > 1:
+        warm_up(rig, plant)  # once, before the workers fork (they inherit the kernels)
+    ex = pool(n_jobs)
     outcomes: list[RunOutcome] = []
     ctrls = sorted({s.controller for s in specs}, key=controller_order)
     try:
         # The design figures need no run: start them first so they overlap the runs.
-        side: list[Future[str]] = [submit(ex, design_figures, str(outp), rig, ctrls)]
+        side: list[Future[str]] = [submit(ex, design_figures, str(outp), rig, ctrls, svg)]
         lin_fut = submit(ex, linear_loops, rig, ctrls)
         left: dict[str, int] = {}
         for s in specs:
             left[s.scenario.name] = left.get(s.scenario.name, 0) + 1
-        run_futs = {submit(ex, execute, s, rig, str(outp), cmd): s for s in specs}
+        run_futs = {submit(ex, execute, s, rig, str(outp), cmd, True, svg): s for s in specs}
         pending = set(run_futs)
         done_by: dict[str, list[RunOutcome]] = {}
         while pending:
@@ -309,7 +339,7 @@ def reproduce(
                     results = {g.spec.controller: g.result for g in same}
                     side.append(
                         submit(ex, overlay, str(outp), name, o.spec.title, results,
-                               o.spec.scenario.steady)
+                               o.spec.scenario.steady, svg)
                     )  # fmt: skip
         for sf in side:
             sf.result()

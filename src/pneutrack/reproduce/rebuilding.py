@@ -100,7 +100,7 @@ class _Loaded:
     seconds: float
 
 
-def _load_run(s: _Stored, status: str, figures: bool) -> _Loaded:
+def _load_run(s: _Stored, status: str, figures: bool, svg: bool = False) -> _Loaded:
     """Worker: read the log once; recompute the metrics if needed, draw the figure."""
     t0 = time.perf_counter()
     res = read_log_csv(s.dir / "log.csv", meta={"status": status})
@@ -109,13 +109,18 @@ def _load_run(s: _Stored, status: str, figures: bool) -> _Loaded:
         record = record_of(res, s.spec, load_rig(s.dir / "rig.toml"))
         write_json(s.dir / "metrics.json", record.to_dict())
     if figures:
-        run_figure(res, record, s.dir)
+        run_figure(res, record, s.dir, svg)
     resp = step_responses(res, record.metrics.steps)
     return _Loaded(record, res if figures else None, resp, time.perf_counter() - t0)
 
 
 def rebuild(
-    out: str | Path, *, jobs: int = 2, figures: bool = True, recompute: bool = False
+    out: str | Path,
+    *,
+    jobs: int = 2,
+    figures: bool = True,
+    recompute: bool = False,
+    svg: bool = False,
 ) -> ReproduceSummary:
     """Rebuild figures, summary and report of an existing output tree without simulating.
 
@@ -137,13 +142,13 @@ def rebuild(
     loaded: dict[str, _Loaded] = {}
     try:
         work = [s for s in stored if figures or s.record is None]
-        futs = [submit(ex, _load_run, s, s.status, figures) for s in work]
+        futs = [submit(ex, _load_run, s, s.status, figures, svg) for s in work]
         for f in futs:
             o = f.result()
             loaded[o.record.key] = o
         records = [s.record if s.record is not None else loaded[s.spec.key].record for s in stored]
         if figures:
-            _figures(ex, outp, rig, records, loaded)
+            _figures(ex, outp, rig, records, loaded, svg)
     finally:
         if ex is not None:
             ex.shutdown(cancel_futures=True)
@@ -165,6 +170,7 @@ def _figures(
     rig: Rig,
     records: list[RunRecord],
     loaded: dict[str, _Loaded],
+    svg: bool = False,
 ) -> None:
     """The overlays from the logs in memory, and the design figures."""
     by: dict[str, list[RunRecord]] = {}
@@ -179,9 +185,18 @@ def _figures(
             results[r.controller] = res
         first = rs[0]
         futs.append(
-            submit(ex, overlay, str(out), name, first.title, results, first.metrics.steady_windows)
+            submit(
+                ex,
+                overlay,
+                str(out),
+                name,
+                first.title,
+                results,
+                first.metrics.steady_windows,
+                svg,
+            )  # fmt: skip
         )
     ctrls = sorted({r.controller for r in records}, key=controller_order)
-    futs.append(submit(ex, design_figures, str(out), rig, ctrls))
+    futs.append(submit(ex, design_figures, str(out), rig, ctrls, svg))
     for f in futs:
         f.result()
