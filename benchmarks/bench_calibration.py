@@ -25,7 +25,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 
-from pneutrack.params import Rig, load_rig
+from pneutrack.params import RigParams, load_rig
 from pneutrack.plant import Plant, make_plant
 from pneutrack.plant.reference import make_plant_fsolve
 
@@ -47,13 +47,13 @@ BUILDS = {
 }
 
 
-def new_rig(rig: Rig, i: int) -> Rig:
+def new_rig(rig: RigParams, i: int) -> RigParams:
     """A rig not built before: Table 1 with B scaled by 1 + i 1e-6."""
     return replace(rig, paper=replace(rig.paper, B=rig.paper.B * (1.0 + 1e-6 * (i + 1))))
 
 
 def alternate(
-    builders: dict[str, Callable[[Rig], Plant]], rig: Rig, reps: int
+    builders: dict[str, Callable[[RigParams], Plant]], rig: RigParams, reps: int
 ) -> dict[str, list[float]]:
     """Seconds per build of each builder, alternating builders, a new rig for every build."""
     times: dict[str, list[float]] = {name: [] for name in builders}
@@ -90,7 +90,7 @@ def main() -> None:
     ap.add_argument("--fresh", type=int, default=5, help="fresh processes per solver")
     args = ap.parse_args()
     rig = load_rig(None)
-    builders: dict[str, Callable[[Rig], Plant]] = {
+    builders: dict[str, Callable[[RigParams], Plant]] = {
         "newton": lambda r: make_plant(r, "rig"),
         "fsolve": make_plant_fsolve,
     }

@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from pneutrack.discrete import _controller_step_generic, build_controller, controller_step
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 
 REPEATS = 200
 NUMBER = 2000
@@ -62,7 +62,7 @@ def fmt(label: str, med: float, best: float) -> str:
     return f"  {label:<46s} median {med * 1e9:8.1f} ns   min {best * 1e9:8.1f} ns"
 
 
-def bench_one(rig: Rig, aw: bool, w: np.ndarray, W: np.ndarray) -> None:
+def bench_one(rig: RigParams, aw: bool, w: np.ndarray, W: np.ndarray) -> None:
     """Print the four figures for the proposed controller with or without anti-windup."""
     ctrl = build_controller(rig, "proposed", anti_windup=aw)
     n = ctrl.order
@@ -102,7 +102,7 @@ def bench_one(rig: Rig, aw: bool, w: np.ndarray, W: np.ndarray) -> None:
 
 
 def main() -> None:
-    rig = Rig()
+    rig = RigParams()
     print(
         f"pneutrack controller benchmark  (python {platform.python_version()}, "
         f"numpy {np.__version__}, numba {numba.__version__}, {platform.machine()})"

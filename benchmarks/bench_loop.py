@@ -32,7 +32,7 @@ import numpy as np
 
 from pneutrack._types import LOOP_CHANNELS
 from pneutrack.discrete import build_controller
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import make_plant
 from pneutrack.rig.clock import MonotonicClock, request_realtime_priority
 from pneutrack.rig.log import ChunkedLog
@@ -76,7 +76,7 @@ def main() -> None:
         request_realtime_priority(args.rt_priority) if args.rt_priority else "default scheduling"
     )
 
-    rig = Rig()
+    rig = RigParams()
     n = int(round(args.seconds / rig.timing.Ts))
     refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
     ctrl = build_controller(rig, args.controller)

@@ -78,11 +78,11 @@ def compile_time() -> float:
     code = (
         "import time\n"
         "t0 = time.perf_counter()\n"
-        "from pneutrack.params import Rig\nfrom pneutrack.plant import make_plant\n"
+        "from pneutrack.params import RigParams\nfrom pneutrack.plant import make_plant\n"
         "from pneutrack.discrete import build_controller\n"
         "from pneutrack.scenarios import load_scenario\n"
         "from pneutrack.sim import simulate\n"
-        "r = Rig(); p = make_plant(r, 'rig'); c = build_controller(r, 'p')\n"
+        "r = RigParams(); p = make_plant(r, 'rig'); c = build_controller(r, 'p')\n"
         "refs = load_scenario('fig7a').with_duration(10.0).references(r)\n"
         "t1 = time.perf_counter(); simulate(p, c, refs); t2 = time.perf_counter()\n"
         "simulate(p, c, refs); t3 = time.perf_counter()\n"
@@ -103,12 +103,12 @@ def main() -> None:
     args = ap.parse_args()
 
     from pneutrack.discrete import build_controller
-    from pneutrack.params import Rig
+    from pneutrack.params import RigParams
     from pneutrack.plant import make_plant
     from pneutrack.scenarios import load_scenario
     from pneutrack.sim import simulate
 
-    rig = Rig()
+    rig = RigParams()
     plant = make_plant(rig, "rig")
     ctrl = build_controller(rig, "p")
     T = 10.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 import pneutrack
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import Plant, make_plant
 
 
@@ -16,15 +16,15 @@ def pytest_report_header(config: pytest.Config) -> str:
 
 
 @pytest.fixture(scope="session")
-def rig() -> Rig:
-    return Rig()
+def rig() -> RigParams:
+    return RigParams()
 
 
 @pytest.fixture(scope="session")
-def paper_plant(rig: Rig) -> Plant:
+def paper_plant(rig: RigParams) -> Plant:
     return make_plant(rig, "paper")
 
 
 @pytest.fixture(scope="session")
-def rig_plant(rig: Rig) -> Plant:
+def rig_plant(rig: RigParams) -> Plant:
     return make_plant(rig, "rig")

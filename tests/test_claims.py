@@ -38,7 +38,7 @@ from pneutrack.metrics import (
     normalized_step_response,
     run_metrics,
 )
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import Plant
 from pneutrack.report.claims import evaluate_claims, pooled_stats
 from pneutrack.report.summary import (
@@ -58,7 +58,9 @@ DISTINCT = ("fig7a", "fig7b", "fig9a", "fig9b", "fig10a", "fig10b")  # fig8x = f
 DATA = Path(__file__).parent / "data"
 
 
-def run(plant: Plant, rig: Rig, controller: str, scenario: str) -> tuple[SimResult, RunMetrics]:
+def run(
+    plant: Plant, rig: RigParams, controller: str, scenario: str
+) -> tuple[SimResult, RunMetrics]:
     sc = load_scenario(scenario, rig)
     res = simulate(plant, build_controller(rig, controller), sc.references(rig), seed=0)
     m = run_metrics(
@@ -68,7 +70,7 @@ def run(plant: Plant, rig: Rig, controller: str, scenario: str) -> tuple[SimResu
     return res, m
 
 
-def test_p_steady_state_error_equals_hand_derivation(rig: Rig, paper_plant: Plant) -> None:
+def test_p_steady_state_error_equals_hand_derivation(rig: RigParams, paper_plant: Plant) -> None:
     """Fig. 7: 'a serious error occurs in the steady state' with P: the leak k_p0 needs a
     standing command, which a P controller only gets from a standing error."""
     p = rig.paper
@@ -88,7 +90,7 @@ def test_p_steady_state_error_equals_hand_derivation(rig: Rig, paper_plant: Plan
     assert e_f == pytest.approx(12.47, abs=0.01) and e_x == pytest.approx(1.055e-3, abs=1e-6)
 
 
-def test_p_steady_state_error_on_the_rig(rig: Rig, rig_plant: Plant) -> None:
+def test_p_steady_state_error_on_the_rig(rig: RigParams, rig_plant: Plant) -> None:
     """On the rig the mean errors match the derivation to a few per cent (the rig's orifice
     valves are calibrated to Table 1's k_q, k_p0) and P hunts about them (stiction)."""
     _, m = run(rig_plant, rig, "p", "fig7a")
@@ -100,7 +102,7 @@ def test_p_steady_state_error_on_the_rig(rig: Rig, rig_plant: Plant) -> None:
 
 
 @pytest.mark.parametrize("controller", ["p", "proposed"])
-def test_interaction_single_channel_runs(rig: Rig, rig_plant: Plant, controller: str) -> None:
+def test_interaction_single_channel_runs(rig: RigParams, rig_plant: Plant, controller: str) -> None:
     """Fig. 7 shows interaction with P; Eq. (19) says the proposed controller removes it.
     On the rig P moves x by ~16 mm (32 % of the x step) for a 500 N force step and F by
     ~200 N (40 %) for a 0.05 m position step; the proposed controller cuts both by 4-7x but
@@ -117,7 +119,7 @@ def test_interaction_single_channel_runs(rig: Rig, rig_plant: Plant, controller:
         assert 0.02 < i.F_from_x.relative < 0.15
 
 
-def test_linear_loops_decouple_exactly(rig: Rig) -> None:
+def test_linear_loops_decouple_exactly(rig: RigParams) -> None:
     """Eq. (19) for the model: with H(s) the cross responses vanish to round-off."""
     for name in ("noninteracting", "proposed"):
         lin = linear_summary(design(rig), name)
@@ -127,29 +129,33 @@ def test_linear_loops_decouple_exactly(rig: Rig) -> None:
 
 
 @pytest.mark.parametrize("scenario", DISTINCT)
-def test_proposed_steady_errors_smaller_than_p(rig: Rig, rig_plant: Plant, scenario: str) -> None:
+def test_proposed_steady_errors_smaller_than_p(
+    rig: RigParams, rig_plant: Plant, scenario: str
+) -> None:
     """Figs. 8-10: steady-window RMS errors of the proposed controller are below P's in
     every scenario, by 10x or more for the force; for the position in the step scenarios
     only barely (1.51 vs 1.60 mm in fig7a), because the proposed controller hunts too."""
     _, mp = run(rig_plant, rig, "p", scenario)
     _, mq = run(rig_plant, rig, "proposed", scenario)
     for key in ("e_f", "e_x"):
-        q, p = mq.steady.of(key).rms, mp.steady.of(key).rms  # type: ignore[arg-type]
+        q, p = mq.steady.of(key).rms, mp.steady.of(key).rms
         assert q is not None and p is not None and q < p, key
     assert (mq.steady.e_f.rms or 0.0) < 0.15 * (mp.steady.e_f.rms or 0.0)
 
 
 @pytest.mark.parametrize("scenario", ["fig10a", "fig10b"])
-def test_proposed_much_smaller_errors_sine_sine(rig: Rig, rig_plant: Plant, scenario: str) -> None:
+def test_proposed_much_smaller_errors_sine_sine(
+    rig: RigParams, rig_plant: Plant, scenario: str
+) -> None:
     """Fig. 10: whole-run RMS errors at most a quarter of P's on both channels."""
     _, mp = run(rig_plant, rig, "p", scenario)
     _, mq = run(rig_plant, rig, "proposed", scenario)
     for key in ("e_f", "e_x"):
-        q, p = mq.whole.of(key).rms, mp.whole.of(key).rms  # type: ignore[arg-type]
+        q, p = mq.whole.of(key).rms, mp.whole.of(key).rms
         assert q is not None and p is not None and q < 0.25 * p, key
 
 
-def test_proposed_step_errors_not_smaller_finding(rig: Rig, rig_plant: Plant) -> None:
+def test_proposed_step_errors_not_smaller_finding(rig: RigParams, rig_plant: Plant) -> None:
     """Fig. 8 claims much smaller errors for steps. Not supported over whole runs: H_YR is
     type 3 (NOTES trap 4) and overshoots 20 % / 58 % even linearly; on the rig the valves
     saturate (trap 5) and the integrators wind up, 34 % / 90 %. Whole-run RMS is then
@@ -165,7 +171,7 @@ def test_proposed_step_errors_not_smaller_finding(rig: Rig, rig_plant: Plant) ->
     assert (mq.whole.e_x.rms or 0.0) > (mp.whole.e_x.rms or 0.0)
 
 
-def test_proposed_limit_cycle_is_friction(rig: Rig, rig_plant: Plant) -> None:
+def test_proposed_limit_cycle_is_friction(rig: RigParams, rig_plant: Plant) -> None:
     """Why Fig. 8's std e_x = 0.2 mm is not reproduced: with the rig's Coulomb friction and
     stiction the proposed controller's integrators hunt, ~3 mm peak-to-peak at ~3 Hz; with
     viscous friction only the steady std drops below 0.02 mm."""
@@ -180,7 +186,7 @@ def test_proposed_limit_cycle_is_friction(rig: Rig, rig_plant: Plant) -> None:
 
 
 def _small_steps(
-    plant: Plant, rig: Rig, hF: float, hx: float
+    plant: Plant, rig: RigParams, hF: float, hx: float
 ) -> tuple[np.ndarray, np.ndarray, float]:
     n = int(round(1.5 / rig.timing.Ts))
     refs = np.zeros((n, 2))
@@ -199,7 +205,7 @@ def _small_steps(
 
 
 def test_proposed_transient_invariant_with_step_width_on_paper_plant(
-    rig: Rig, paper_plant: Plant
+    rig: RigParams, paper_plant: Plant
 ) -> None:
     """Fig. 8: 'the transient ... is not changed by the variation of reference inputs'. On the
     paper plant with viscous friction, unsaturated (|u| < 3 V), steps of 40 N / 2 mm and half
@@ -214,7 +220,7 @@ def test_proposed_transient_invariant_with_step_width_on_paper_plant(
 
 
 def test_coulomb_friction_breaks_small_step_invariance_finding(
-    rig: Rig, paper_plant: Plant
+    rig: RigParams, paper_plant: Plant
 ) -> None:
     """Finding: with the paper's own Coulomb term F_c sgn(v) (30 N assumed, NOTES trap 6) the
     position transient of a 2 mm step is not that of a 1 mm step: friction is a constant
@@ -232,15 +238,15 @@ def test_pooled_stats_equals_concatenation() -> None:
     got = pooled_stats([error_stats(a), error_stats(b)])
     ref = error_stats(np.concatenate([a, b]))
     np.testing.assert_allclose(
-        [got.mean, got.std, got.rms, got.max_abs],
-        [ref.mean, ref.std, ref.rms, ref.max_abs],
+        np.array([got.mean, got.std, got.rms, got.max_abs], dtype=float),
+        np.array([ref.mean, ref.std, ref.rms, ref.max_abs], dtype=float),
         rtol=1e-12,
         atol=0,
     )
     assert got.n == ref.n
 
 
-def test_claims_without_runs_are_not_assessed(rig: Rig) -> None:
+def test_claims_without_runs_are_not_assessed(rig: RigParams) -> None:
     claims = evaluate_claims(ReproduceSummary(runs=(), rig=RigFigures.of(rig)))
     assert claims and all(c.verdict == "not assessed" for c in claims)
     # What each needs is named from the builtin scenarios' [paper] metadata.
@@ -260,7 +266,8 @@ def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
     now get the same id as assessed ones ('smaller-step-sine', not 'smaller-step/sine')."""
     data = json.loads((DATA / "summary-a8de49d.json").read_text(encoding="utf-8"))
     scenarios = {
-        s.scenario.name: s.scenario for s in plan(Rig(), scenarios=["fig7a", "fig8a"], duration=1.5)
+        s.scenario.name: s.scenario
+        for s in plan(RigParams(), scenarios=["fig7a", "fig8a"], duration=1.5)
     }
     summary = ReproduceSummary.from_dict(data, scenarios.__getitem__)
     assert summary.to_dict() == data
@@ -274,7 +281,7 @@ def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
 _LIN = LinearSummary(20.1, 57.8, 1e-21, 1e-13, 0.02, 400.0, 80.0, 0.01)
 
 
-def _synthetic(sc: Scenario, controller: str, rig: Rig, hunt: float) -> RunRecord:
+def _synthetic(sc: Scenario, controller: str, rig: RigParams, hunt: float) -> RunRecord:
     """A run that tracks the references with a steady hunt of ``hunt`` m amplitude at 3 Hz
     on x and 1 N on F (no simulation: claims read only metrics)."""
     refs = sc.references(rig)
@@ -292,7 +299,7 @@ def _synthetic(sc: Scenario, controller: str, rig: Rig, hunt: float) -> RunRecor
     return RunRecord(m, sc)
 
 
-def _summary(rig: Rig, scenarios: dict[str, Scenario] | None = None) -> ReproduceSummary:
+def _summary(rig: RigParams, scenarios: dict[str, Scenario] | None = None) -> ReproduceSummary:
     """Every builtin with p and proposed; fig8b/proposed hunts with a distinctive 7.77 mm
     peak-to-peak; interaction figures that make the proposed-interaction claim disagree."""
     sc = scenarios or {n: load_scenario(n) for n in SCENARIOS}
@@ -317,7 +324,7 @@ def _summary(rig: Rig, scenarios: dict[str, Scenario] | None = None) -> Reproduc
     )
 
 
-def _raw(rig: Rig, err: float) -> SimResult:
+def _raw(rig: RigParams, err: float) -> SimResult:
     """A log whose x error is ``err`` m and F error ``err * 1e4`` N throughout."""
     data = np.zeros((100, len(CHANNELS)))
     data[:, CHANNELS.index("x")] = -err
@@ -329,7 +336,7 @@ def _text(c: Claim) -> str:
     return " ".join([c.measure, c.explanation, *(v for _, v in c.values)])
 
 
-def test_a_diverged_run_feeds_no_verdict_and_is_named(rig: Rig) -> None:
+def test_a_diverged_run_feeds_no_verdict_and_is_named(rig: RigParams) -> None:
     """A diverged run's metrics (those of its partial log) must not decide a verdict or
     appear in an explanation; every claim that needs it says which run diverged. Before
     the fix, claims._Runs.get returned the diverged run on both branches, so its numbers
@@ -358,7 +365,7 @@ def test_a_diverged_run_feeds_no_verdict_and_is_named(rig: Rig) -> None:
     assert "fig8a: 2.00 mm peak-to-peak" in expl and "Not used (diverged): fig8b/proposed" in expl
 
 
-def test_step_heights_in_the_prose_are_the_scenarios_own(rig: Rig) -> None:
+def test_step_heights_in_the_prose_are_the_scenarios_own(rig: RigParams) -> None:
     """The invariance explanation quotes the step heights of the compared scenarios (±500 N /
     ±0.05 m for fig8a/b) and the commands they ask for: with ±250 N / ±0.02 m steps it
     says so, and the unsaturated commands scale with them."""

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pneutrack.discrete import build_controller
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import make_plant
 from pneutrack.results import SimResult
 from pneutrack.scenarios import load_scenario
@@ -20,7 +20,7 @@ from pneutrack.sim import simulate
 
 
 def _run(
-    rig: Rig, plant: str, name: str, scenario: str = "fig8a", duration: float = 8.0
+    rig: RigParams, plant: str, name: str, scenario: str = "fig8a", duration: float = 8.0
 ) -> SimResult:
     sc = load_scenario(scenario).with_duration(duration)
     return simulate(make_plant(rig, plant), build_controller(rig, name), sc.references(rig))
@@ -33,7 +33,7 @@ def _steady(res: SimResult, t0: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_proposed_reaches_the_references_on_the_frictionless_paper_plant() -> None:
-    rig = Rig().with_overrides(paper={"F_c": 0.0})
+    rig = RigParams().with_overrides(paper={"F_c": 0.0})
     res = _run(rig, "paper", "proposed")
     e_f, e_x = _steady(res)
     # From 5 s the leak pole (0.77 s) still leaves ~1e-2 N in F; x is exact to 1e-8 m.
@@ -42,14 +42,14 @@ def test_proposed_reaches_the_references_on_the_frictionless_paper_plant() -> No
 
 
 def test_p_leaves_the_offsets_of_eqs_7_to_13_on_the_frictionless_paper_plant() -> None:
-    rig = Rig().with_overrides(paper={"F_c": 0.0})
+    rig = RigParams().with_overrides(paper={"F_c": 0.0})
     e_f, e_x = _steady(_run(rig, "paper", "p"))
     # fig8a: F_r = 500 N -> e_f = (500 - F_bias) / (1 + G) = 12.46 N; e_x = 1.055 mm.
     np.testing.assert_allclose([e_f.mean(), e_x.mean()], [12.46, 1.055e-3], rtol=2e-3, atol=0)
 
 
 def test_coulomb_friction_makes_the_proposed_controller_hunt_by_under_a_millimetre(
-    rig: Rig,
+    rig: RigParams,
 ) -> None:
     e_f, e_x = _steady(_run(rig, "paper", "proposed"))
     assert abs(e_x.mean()) < 0.05e-3 and abs(e_f.mean()) < 0.1
@@ -63,7 +63,7 @@ def test_noninteracting_has_no_cross_coupling_on_the_paper_plant() -> None:
     controller lets through: the residue is the nonlinearity that Eq. (11) linearizes away
     (chamber volumes and the P A v terms change with x) plus sampling.
     """
-    rig = Rig().with_overrides(paper={"F_c": 0.0})
+    rig = RigParams().with_overrides(paper={"F_c": 0.0})
     plant = make_plant(rig, "paper")
     n = 3000
     dev: dict[tuple[str, int], float] = {}
@@ -83,7 +83,7 @@ def test_noninteracting_has_no_cross_coupling_on_the_paper_plant() -> None:
 
 @pytest.mark.parametrize("scenario", ["fig8a", "fig8b", "fig9a", "fig9b", "fig10a", "fig10b"])
 def test_on_the_rig_the_proposed_controller_has_the_smallest_steady_offsets(
-    rig: Rig, scenario: str
+    rig: RigParams, scenario: str
 ) -> None:
     """Errors over the scenario's steady window: the observer integrates both channels.
 
@@ -102,7 +102,7 @@ def test_on_the_rig_the_proposed_controller_has_the_smallest_steady_offsets(
     assert pr[1] < 0.1 and pr[2] < p[2] / 5, stats
 
 
-def test_stiction_makes_the_proposed_controller_hunt_on_the_rig(rig: Rig) -> None:
+def test_stiction_makes_the_proposed_controller_hunt_on_the_rig(rig: RigParams) -> None:
     """A finding, not tuned away: the x error's spread on fig8a comes from friction.
 
     With the default friction (F_c 30 N, breakaway 50 N) the integrators of the proposed

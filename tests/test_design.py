@@ -26,12 +26,12 @@ from pneutrack.errors import DesignError
 from pneutrack.linear import H_eval, H_tf, linearize, plant_ss
 from pneutrack.loops import closed_loop, closed_loop_check, sampled_closed_loop
 from pneutrack.lti import eval_diag, eval_matrix
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import make_plant
 
 OMEGA = np.logspace(-1, 3, 300)  # 0.1 ... 1000 rad/s, the band of the acceptance criteria
 S = (1j * OMEGA).astype(np.complex128)  # already complex128; astype tells the type checker
-TABLE1 = Rig()
+TABLE1 = RigParams()
 
 
 # ----------------------------------------------------------------------------------------
@@ -42,9 +42,9 @@ _FACTOR = st.floats(0.5, 2.0, allow_nan=False, allow_infinity=False)
 
 
 @st.composite
-def rigs(draw: Any) -> Rig:
+def rigs(draw: Any) -> RigParams:
     """Every Table 1 value and design gain times a factor in [0.5, 2], kept physical."""
-    base = Rig()
+    base = RigParams()
     p, dp = base.paper, base.design
     A1 = p.A1 * draw(_FACTOR)
     A2 = A1 * draw(st.floats(0.5, 0.95))  # single-rod cylinder: A2 < A1
@@ -82,7 +82,7 @@ PROPERTY = settings(derandomize=True, max_examples=20, deadline=None)
 # ----------------------------------------------------------------------------------------
 
 
-def cn_from_H(rig: Rig, d: Design, s: np.ndarray) -> np.ndarray:
+def cn_from_H(rig: RigParams, d: Design, s: np.ndarray) -> np.ndarray:
     """Eq. (18) evaluated directly: H^-1 Hm (I - Hm)^-1 with H from pneutrack.linear."""
     H = H_eval(rig.paper, s)
     Hm = eval_diag(d.Hm, s)
@@ -90,7 +90,7 @@ def cn_from_H(rig: Rig, d: Design, s: np.ndarray) -> np.ndarray:
     return np.linalg.solve(H, Hm) @ np.linalg.inv(eye - Hm)
 
 
-def cn_closed_form(rig: Rig, s: np.ndarray) -> np.ndarray:
+def cn_closed_form(rig: RigParams, s: np.ndarray) -> np.ndarray:
     """The closed forms of NOTES.md, written out by hand from the rig parameters."""
     p, dp = rig.paper, rig.design
     e = p.eta * p.k_p0
@@ -110,7 +110,7 @@ def rel_err(actual: np.ndarray, desired: np.ndarray) -> float:
     return float(np.max(np.abs(actual - desired) / np.abs(desired)))
 
 
-def loop_errors(rig: Rig, name: str) -> tuple[float, float, float]:
+def loop_errors(rig: RigParams, name: str) -> tuple[float, float, float]:
     """(max rel error of the diagonal, max off-diagonal / diagonal, max pole real part)."""
     d = design(rig)
     cl = closed_loop(d, name)
@@ -167,7 +167,7 @@ def test_h_and_g_are_the_characteristic_polynomials() -> None:
 
 @given(rigs())
 @PROPERTY
-def test_H_YR_type_three(rig: Rig) -> None:
+def test_H_YR_type_three(rig: RigParams) -> None:
     """Eq. (30): H(0) = 1, H'(0) = H''(0) = 0, checked on the polynomial coefficients."""
     d = design(rig)
     for H in d.H_YR:
@@ -209,7 +209,7 @@ def test_K_is_Hm_inverse_H_YR_and_C1_C2_are_Eq27() -> None:
 
 
 @pytest.mark.parametrize("rig", [TABLE1], ids=["table1"])
-def test_Cn_closed_forms_table1(rig: Rig) -> None:
+def test_Cn_closed_forms_table1(rig: RigParams) -> None:
     d = design(rig)
     np.testing.assert_allclose(eval_matrix(d.Cn, S), cn_closed_form(rig, S), rtol=1e-12, atol=0)
     # Eq. (18) from H(s) itself; the inversion of H loses a few digits (H_bb ~ 1e-3/s^3).
@@ -224,7 +224,7 @@ def test_Cn_closed_forms_table1(rig: Rig) -> None:
 
 @given(rigs())
 @PROPERTY
-def test_Cn_closed_forms_random(rig: Rig) -> None:
+def test_Cn_closed_forms_random(rig: RigParams) -> None:
     d = design(rig)
     np.testing.assert_allclose(eval_matrix(d.Cn, S), cn_closed_form(rig, S), rtol=1e-12, atol=0)
     np.testing.assert_allclose(eval_matrix(d.Cn, S), cn_from_H(rig, d, S), rtol=1e-8, atol=0)
@@ -281,7 +281,7 @@ def test_p_controller_is_static_gains() -> None:
 
 @given(rigs())
 @PROPERTY
-def test_realization_orders_random(rig: Rig) -> None:
+def test_realization_orders_random(rig: RigParams) -> None:
     assert realization_report(design(rig), "proposed").minimal
     assert realize(design(rig), "proposed").order == 11
     assert realize(design(rig), "noninteracting").order == 3
@@ -302,7 +302,7 @@ def test_closed_loop_table1(name: str) -> None:
 
 @given(rigs())
 @PROPERTY
-def test_closed_loop_random(rig: Rig) -> None:
+def test_closed_loop_random(rig: RigParams) -> None:
     for name in ("noninteracting", "proposed"):
         diag, off, worst = loop_errors(rig, name)
         assert diag <= 1e-6, f"{name}: max rel error {diag:.3g}"
@@ -312,7 +312,7 @@ def test_closed_loop_random(rig: Rig) -> None:
 
 @given(rigs())
 @PROPERTY
-def test_p_controller_refused_exactly_when_unstable(rig: Rig) -> None:
+def test_p_controller_refused_exactly_when_unstable(rig: RigParams) -> None:
     """The P baseline is not stable for every valid rig (lower P10, P20 lower K_E and the
     damping of the x loop): closed_loop_check must refuse exactly those. Both branches
     run: 2 of the 20 derandomized rigs are unstable."""

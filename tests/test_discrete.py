@@ -22,9 +22,9 @@ from pneutrack.discrete import (
 )
 from pneutrack.errors import DesignError
 from pneutrack.linear import plant_ss
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 
-RIG = Rig()
+RIG = RigParams()
 N_STEPS = 2000
 
 

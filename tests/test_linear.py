@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from pneutrack.linear import H_eval, H_tf, compare, linearize
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import Plant, make_plant
 
 
 def test_paper_plant_linearization_equals_eq_11() -> None:
     # Linearize where Eq. (11) is derived: P = P10, P20 exactly, i.e. F0 = 2 (A1 P10 - A2 P20).
-    p = Rig().paper
-    rig = Rig().with_overrides(paper={"F0": 2 * (p.A1 * p.P10 - p.A2 * p.P20)})
+    p = RigParams().paper
+    rig = RigParams().with_overrides(paper={"F0": 2 * (p.A1 * p.P10 - p.A2 * p.P20)})
     plant = make_plant(rig, "paper")
     np.testing.assert_allclose(
         plant.equilibrium.X[2:6], [p.P10, p.P20, p.P10, p.P20], rtol=1e-15, atol=0
@@ -28,14 +28,14 @@ def test_paper_plant_at_F0_zero_differs_only_through_K_E(paper_plant: Plant) -> 
     assert 1e-5 < c.max_rel_diff < 2e-3
 
 
-def test_closed_form_matches_python_control(rig: Rig) -> None:
+def test_closed_form_matches_python_control(rig: RigParams) -> None:
     s = (1j * np.logspace(-1, 3, 50)).astype(np.complex128)
     H = H_tf(rig.paper)
     ref = np.moveaxis(H(s), -1, 0)
     np.testing.assert_allclose(H_eval(rig.paper, s), ref, rtol=1e-12, atol=0)
 
 
-def test_paper_linearization_sees_table_1_gains(paper_plant: Plant, rig: Rig) -> None:
+def test_paper_linearization_sees_table_1_gains(paper_plant: Plant, rig: RigParams) -> None:
     lin = linearize(paper_plant)
     for ch in ("a1", "a2"):
         np.testing.assert_allclose(lin.k_q[ch], rig.paper.k_qa, rtol=1e-8, atol=0)
@@ -45,7 +45,9 @@ def test_paper_linearization_sees_table_1_gains(paper_plant: Plant, rig: Rig) ->
         np.testing.assert_allclose(v, rig.paper.k_p0, rtol=1e-8, atol=0)
 
 
-def test_rig_linearization_gives_table_1_within_10_percent(rig_plant: Plant, rig: Rig) -> None:
+def test_rig_linearization_gives_table_1_within_10_percent(
+    rig_plant: Plant, rig: RigParams
+) -> None:
     lin = linearize(rig_plant)
     p = rig.paper
     for ch, ref in (("a1", p.k_qa), ("a2", p.k_qa), ("b1", p.k_qb), ("b2", p.k_qb)):

@@ -12,9 +12,9 @@ from pneutrack._types import CONTROLLERS
 from pneutrack.design import assemble, design
 from pneutrack.loops import closed_loop
 from pneutrack.lti import SS, balance, discretize, expm, step_response
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 
-TABLE1 = Rig()
+TABLE1 = RigParams()
 
 
 def test_expm_equals_scipy_on_random_matrices() -> None:

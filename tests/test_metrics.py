@@ -33,7 +33,7 @@ from pneutrack.metrics import (
     vibration_metrics,
     window_mask,
 )
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.results import SimResult
 from pneutrack.scenarios import Step
 
@@ -64,8 +64,8 @@ def first_order(h: float, tau: float, t_s: float, T: float = 2.0, channel: str =
 def test_error_stats_reference_values() -> None:
     s = error_stats(np.array([1.0, -1.0, 3.0]))
     np.testing.assert_allclose(
-        [s.mean, s.std, s.rms, s.max_abs],
-        [1.0, math.sqrt(8.0 / 3.0), math.sqrt(11.0 / 3.0), 3.0],
+        np.array([s.mean, s.std, s.rms, s.max_abs], dtype=float),
+        np.array([1.0, math.sqrt(8.0 / 3.0), math.sqrt(11.0 / 3.0), 3.0]),
         rtol=1e-15,
         atol=0,
     )
@@ -81,8 +81,8 @@ def test_error_stats_reference_values() -> None:
 
 
 def test_window_mask_is_half_open() -> None:
-    t = np.arange(10) * 0.1
-    m = window_mask(t, [(0.2, 0.5)])
+    t = np.arange(10, dtype=np.float64) * np.float64(0.1)
+    m = window_mask(np.asarray(t, dtype=np.float64), [(0.2, 0.5)])
     np.testing.assert_array_equal(np.flatnonzero(m), [2, 3, 4])
 
 
@@ -150,7 +150,9 @@ def test_saturation_fraction() -> None:
 
 def test_interaction_metrics_relative_to_own_step() -> None:
     t = np.arange(100) * TS
-    F_only = make_result(t, F_ref=np.full(100, 500.0), F=np.full(100, 500.0), x=0.143 - 1e-3)
+    F_only = make_result(
+        t, F_ref=np.full(100, 500.0), F=np.full(100, 500.0), x=np.full(100, 0.143 - 1e-3)
+    )
     x_only = make_result(t, x_ref=np.full(100, 0.193), x=np.full(100, 0.193), F=np.full(100, -20.0))
     i = interaction_metrics(F_only, x_only, F_height=500.0, x_height=0.05)
     np.testing.assert_allclose(
@@ -191,7 +193,7 @@ def test_transient_spread_is_zero_for_scaled_linear_responses() -> None:
     assert spread == pytest.approx(0.0, abs=1e-15)
     c = first_order(500.0, 0.1, 0.2)
     spread = transient_spread([(a, [Step(0.2, "F", 500.0)]), (c, [Step(0.2, "F", 500.0)])], "F")
-    assert spread > 0.2
+    assert spread is not None and spread > 0.2
 
 
 def test_run_metrics_shape_and_si_units() -> None:
@@ -205,7 +207,8 @@ def test_run_metrics_shape_and_si_units() -> None:
         "scenario", "controller", "plant", "status", "samples", "duration", "whole", "steady",
         "steady_windows", "steps", "vibration", "saturation", "interaction",
     ]  # fmt: skip
-    assert set(d["whole"]) == {"e_f", "e_x"}  # type: ignore[arg-type]
+    whole = d["whole"]
+    assert isinstance(whole, dict) and set(whole) == {"e_f", "e_x"}
     assert m.steady.e_f.max_abs == pytest.approx(500.0 * math.exp(-0.8 / 0.05), rel=1e-3)
     assert m.whole.e_x.max_abs == 0.0
     assert d["steady_windows"] == [[1.0, 2.0]] and d["status"] == "ok"
@@ -255,10 +258,10 @@ def test_run_metrics_from_json_missing_key() -> None:
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_frequency_response_equals_the_state_space_closed_loop(name: str) -> None:
     """T = (I - H C_y)^-1 H C_r with H(s) of Eq. (11) equals design.closed_loop."""
-    rig = Rig()
+    rig = RigParams()
     w = np.logspace(-1, 3, 40)
     fr = frequency_response(design(rig), name, w)
-    ref = closed_loop(design(rig), name).eval(1j * w)[:, :2, :]
+    ref = closed_loop(design(rig), name).eval(np.asarray(1j * w, dtype=np.complex128))[:, :2, :]
     for i in range(2):
         np.testing.assert_allclose(fr.T[:, i, i], ref[:, i, i], rtol=1e-8, atol=0)
     # Off-diagonal: P has real interaction; the others are zero to round-off in both.

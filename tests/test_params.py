@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from pneutrack.errors import ParameterError
-from pneutrack.params import PaperParams, Rig, load_rig, rig_to_toml
+from pneutrack.params import PaperParams, RigParams, load_rig, rig_to_toml
 
 
 def test_defaults_are_table_1() -> None:
     # Reference values: the paper's Table 1 and Eq. (28).
-    p = Rig().paper
+    p = RigParams().paper
     table1 = dict(
         A1=1.26e-3, A2=1.14e-3, B=223.0, k_p0=3.09e-9, k_qa=1.95e-3, k_qb=1.44e-3, L=0.3,
         M=1.0, P10=3.5e5, P20=3.8e5, R=287.0, T_atm=293.0, V0=2.8e-4, kappa=1.4,
@@ -23,7 +23,7 @@ def test_defaults_are_table_1() -> None:
     for k, v in table1.items():
         assert getattr(p, k) == v, k
     assert (p.x0, p.F0) == (0.143, 0.0)
-    d = Rig().design
+    d = RigParams().design
     assert (d.K_PF, d.K_PX, d.omega_f) == (0.0125, 200.0, 40.0)
 
 
@@ -47,12 +47,12 @@ def test_toml_file_overrides_a_subset(tmp_path: Path) -> None:
 
 
 def test_round_trip_through_toml() -> None:
-    rig = Rig().with_overrides(paper={"M": 1.7}, supply={"P_s": 5.2e5})
-    assert Rig.from_mapping(tomllib.loads(rig_to_toml(rig))) == rig
+    rig = RigParams().with_overrides(paper={"M": 1.7}, supply={"P_s": 5.2e5})
+    assert RigParams.from_mapping(tomllib.loads(rig_to_toml(rig))) == rig
 
 
 def test_every_field_is_documented() -> None:
-    rig = Rig()
+    rig = RigParams()
     for name in rig.to_dict():
         for f in fields(getattr(rig, name)):
             assert f.metadata.get("unit") and f.metadata.get("doc"), f"[{name}] {f.name}"
@@ -85,16 +85,16 @@ def test_bad_values_are_refused_naming_the_key(
     tables: dict[str, dict[str, object]], needle: str
 ) -> None:
     with pytest.raises(ParameterError) as exc:
-        Rig.from_mapping(tables)
+        RigParams.from_mapping(tables)
     assert needle in str(exc.value)
     assert "\n" not in str(exc.value)
 
 
 def test_nothing_is_half_applied() -> None:
-    base = Rig()
+    base = RigParams()
     with pytest.raises(ParameterError):
         base.with_overrides(paper={"M": 3.0, "A2": 5.0})
-    assert base == Rig()  # frozen, and no partially updated copy escapes
+    assert base == RigParams()  # frozen, and no partially updated copy escapes
 
 
 @pytest.mark.parametrize(

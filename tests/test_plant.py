@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pneutrack.errors import ParameterError
-from pneutrack.params import Rig, load_rig
+from pneutrack.params import RigParams, load_rig
 from pneutrack.plant import (
     I_CLEAK,
     I_KP0,
@@ -30,10 +30,10 @@ from pneutrack.plant.valves import flow
 
 
 @st.composite
-def valid_rigs(draw: st.DrawFn) -> Rig:
+def valid_rigs(draw: st.DrawFn) -> RigParams:
     """Rigs around Table 1: valve gains and k_p0 x0.6-1.6, P10, P20 a few %, P_s 4.5-6.5 bar."""
-    p = Rig().paper
-    return Rig().with_overrides(
+    p = RigParams().paper
+    return RigParams().with_overrides(
         paper={
             "k_qa": p.k_qa * draw(st.floats(0.6, 1.6)),
             "k_qb": p.k_qb * draw(st.floats(0.6, 1.6)),
@@ -45,14 +45,14 @@ def valid_rigs(draw: st.DrawFn) -> Rig:
     )
 
 
-def _volumes(rig: Rig, x: np.ndarray) -> np.ndarray:
+def _volumes(rig: RigParams, x: np.ndarray) -> np.ndarray:
     p = rig.paper
     d = x - p.x0
     return np.column_stack([p.V0 - p.A1 * d, p.V0 + p.A2 * d, p.V0 + p.A1 * d, p.V0 - p.A2 * d])
 
 
 @pytest.mark.parametrize("name", ["paper", "rig"])
-def test_shut_valves_conserve_mass_and_adiabatic_invariant(rig: Rig, name: str) -> None:
+def test_shut_valves_conserve_mass_and_adiabatic_invariant(rig: RigParams, name: str) -> None:
     """Valves shut, no leakage: each chamber is closed, so P V^kappa and its mass are constant.
 
     Eqs. (1)-(4) with G = 0 read dP/P = -kappa dV/V, i.e. P V^kappa = const; with the
@@ -88,7 +88,7 @@ def test_shut_valves_conserve_mass_and_adiabatic_invariant(rig: Rig, name: str) 
 
 
 @pytest.mark.parametrize("name", ["paper", "rig"])
-def test_equilibrium_holds_x0_and_F0(rig: Rig, name: str) -> None:
+def test_equilibrium_holds_x0_and_F0(rig: RigParams, name: str) -> None:
     plant = make_plant(rig, name)
     eq = plant.equilibrium
     assert eq.X[0] == rig.paper.x0
@@ -102,7 +102,7 @@ def test_equilibrium_holds_x0_and_F0(rig: Rig, name: str) -> None:
     assert np.all(np.abs(eq.u0) < 0.05)
 
 
-def test_paper_equilibrium_closed_form(rig: Rig, paper_plant: Plant) -> None:
+def test_paper_equilibrium_closed_form(rig: RigParams, paper_plant: Plant) -> None:
     # By hand: F_a = F_b = F0/2 = 0 with P_1 = P10 + d, P_2 = P20 - d:
     # A1 (P10 + d) = A2 (P20 - d)  ->  d = (A2 P20 - A1 P10) / (A1 + A2) = -3250 Pa.
     p = rig.paper
@@ -116,7 +116,7 @@ def test_paper_equilibrium_closed_form(rig: Rig, paper_plant: Plant) -> None:
     )
 
 
-def test_rig_calibration_reproduces_table_1(rig: Rig, rig_plant: Plant) -> None:
+def test_rig_calibration_reproduces_table_1(rig: RigParams, rig_plant: Plant) -> None:
     cal = rig_plant.calibration
     assert cal is not None
     p = rig.paper
@@ -131,7 +131,7 @@ def test_rig_calibration_reproduces_table_1(rig: Rig, rig_plant: Plant) -> None:
 
 
 def test_rig_keeps_pressures_and_volumes_in_bounds_under_random_full_inputs(
-    rig: Rig, rig_plant: Plant
+    rig: RigParams, rig_plant: Plant
 ) -> None:
     rng = np.random.default_rng(7)
     X = rig_plant.equilibrium.X.copy()
@@ -156,7 +156,7 @@ def test_rig_keeps_pressures_and_volumes_in_bounds_under_random_full_inputs(
     assert 0.0 <= min(xs) and max(xs) <= p.L
 
 
-def test_dead_band_shuts_the_valve_near_centre(rig: Rig) -> None:
+def test_dead_band_shuts_the_valve_near_centre(rig: RigParams) -> None:
     r = rig.with_overrides(valve={"dead_band": 0.2})
     plant = make_plant(r, "rig")
     X = plant.equilibrium.X.copy()
@@ -170,7 +170,7 @@ def test_dead_band_shuts_the_valve_near_centre(rig: Rig) -> None:
     assert plant.derivative(X2, np.zeros(2))[2] > d_centre[2] + 1e3
 
 
-def test_unknown_plant_is_refused(rig: Rig) -> None:
+def test_unknown_plant_is_refused(rig: RigParams) -> None:
     from pneutrack.errors import ParameterError
 
     with pytest.raises(ParameterError, match="unknown plant 'bench'"):
@@ -179,7 +179,7 @@ def test_unknown_plant_is_refused(rig: Rig) -> None:
 
 @settings(max_examples=20, deadline=None, derandomize=True)
 @given(rig=valid_rigs())
-def test_rig_calibration_holds_over_random_valid_rigs(rig: Rig) -> None:
+def test_rig_calibration_holds_over_random_valid_rigs(rig: RigParams) -> None:
     """Property: for any such rig the equilibrium exists and every chamber's k_q, k_p0 is
     within 10 % of the rig file's (the means exactly)."""
     plant = make_plant(rig, "rig")
@@ -217,23 +217,25 @@ def test_compiled_calibration_equals_the_fsolve_reference_for_table_1() -> None:
 
 @settings(max_examples=20, deadline=None, derandomize=True)
 @given(rig=valid_rigs())
-def test_compiled_calibration_equals_the_fsolve_reference_over_random_rigs(rig: Rig) -> None:
+def test_compiled_calibration_equals_the_fsolve_reference_over_random_rigs(rig: RigParams) -> None:
     from pneutrack.plant.reference import make_plant_fsolve
 
     _assert_same_calibration(make_plant(rig, "rig"), make_plant_fsolve(rig))
 
 
 @pytest.mark.parametrize("overrides", [{"valve": {"dead_band": 0.2}}, {"paper": {"F0": 400.0}}])
-def test_compiled_calibration_equals_the_fsolve_reference_off_centre(overrides: dict) -> None:
+def test_compiled_calibration_equals_the_fsolve_reference_off_centre(
+    overrides: dict[str, dict[str, float]],
+) -> None:
     """Equilibria outside a dead band (the centre start fails, u = -(d + 0.01) V converges)
     and away from centre (F0 != 0)."""
     from pneutrack.plant.reference import make_plant_fsolve
 
-    rig = Rig().with_overrides(**overrides)
+    rig = RigParams().with_overrides(**overrides)
     _assert_same_calibration(make_plant(rig, "rig"), make_plant_fsolve(rig))
 
 
-def test_newton_equilibrium_is_converged_to_round_off(rig_plant: Plant, rig: Rig) -> None:
+def test_newton_equilibrium_is_converged_to_round_off(rig_plant: Plant, rig: RigParams) -> None:
     """Each cylinder's scaled residual (flows / (k_p0 1e5 Pa), force / 100 N) at the
     equilibrium is at round-off, far below the 1e-9 acceptance threshold."""
     X, u0, pp = rig_plant.equilibrium.X, rig_plant.equilibrium.u0, rig_plant.pp
@@ -246,14 +248,14 @@ def test_newton_equilibrium_is_converged_to_round_off(rig_plant: Plant, rig: Rig
 def test_no_equilibrium_is_refused_with_the_operating_point_in_the_message() -> None:
     # 999 N needs ~500 N per cylinder, more than A1 P_s - A2 P_atm = 502 N allows with
     # any valve opening below saturation: no start point converges.
-    rig = Rig().with_overrides(paper={"F0": 999.0})
+    rig = RigParams().with_overrides(paper={"F0": 999.0})
     with pytest.raises(
         ParameterError, match=r"virtual rig: no equilibrium holds x0 = 0.143 m, F0 = 999.0 N"
     ):
         make_plant(rig, "rig")
 
 
-def test_an_equilibrium_beyond_u_max_is_reported(rig_plant: Plant, rig: Rig) -> None:
+def test_an_equilibrium_beyond_u_max_is_reported(rig_plant: Plant, rig: RigParams) -> None:
     """Status EQ_BEYOND_UMAX with the command found, when |u0| >= u_max (here a limit
     below Table 1's holding command of about -27 mV)."""
     pp = rig_plant.pp.copy()
@@ -284,7 +286,7 @@ def test_iso_6358_flow_law_by_hand(rig_plant: Plant) -> None:
     assert flow(c, 3e5, 4e5, pp) == -flow(c, 4e5, 3e5, pp)
 
 
-def test_friction_sign_is_an_argument(rig: Rig) -> None:
+def test_friction_sign_is_an_argument(rig: RigParams) -> None:
     """Eq. (5): M dv/dt = (F_b - F_a) - B v - F_c s for the sign s the caller passes; rhs in
     mode 0 passes sgn(v); stuck freezes x and v and evaluates Eqs. (1)-(4) at v = 0."""
     plant = make_plant(rig, "paper")
@@ -311,8 +313,9 @@ def test_the_rig_plant_needs_no_scipy_optimize() -> None:
     """Contract: building the rig plant is compiled code only (numba itself imports scipy's
     top-level package and scipy.linalg for its own BLAS check, so only optimize is checked)."""
     code = (
-        "import sys; from pneutrack.params import Rig; from pneutrack.plant import make_plant\n"
-        "make_plant(Rig(), 'rig'); print('scipy.optimize' in sys.modules)"
+        "import sys; from pneutrack.params import RigParams\n"
+        "from pneutrack.plant import make_plant\n"
+        "make_plant(RigParams(), 'rig'); print('scipy.optimize' in sys.modules)"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True

@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 
 import pneutrack.reproduce.rebuilding
+import pneutrack.results
 import pneutrack.sim
 from pneutrack import cli
 from pneutrack.commands import report as report_cmd
@@ -101,14 +102,14 @@ def test_rebuild_does_not_simulate(
     small: tuple[Path, list[tuple[int, int, str]]], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     out, _ = small
-    before = read_json(out / "metrics.json")
+    before: Any = read_json(out / "metrics.json")  # a JSON tree, indexed freely below
 
     def boom(*a: Any, **k: Any) -> None:
         raise AssertionError("rebuild must not simulate")
 
     monkeypatch.setattr(pneutrack.sim, "simulate", boom)
     reads: list[Path] = []
-    read_log = pneutrack.reproduce.rebuilding.read_log_csv
+    read_log = pneutrack.results.read_log_csv
 
     def counting(path: Any, **kw: Any) -> Any:
         reads.append(Path(path))
@@ -117,18 +118,18 @@ def test_rebuild_does_not_simulate(
     monkeypatch.setattr(pneutrack.reproduce.rebuilding, "read_log_csv", counting)
     (out / "report.html").unlink()
     (out / "fig8a" / "overlay.png").unlink()
-    after = rebuild(out, jobs=1, recompute=True).to_dict()
+    after: Any = rebuild(out, jobs=1, recompute=True).to_dict()  # a JSON tree
     assert (out / "report.html").is_file() and (out / "fig8a" / "overlay.png").is_file()
     # Each log is read once: metrics, run figure, overlay and step responses from one read.
-    assert len(reads) == len(set(reads)) == len(after["runs"])  # type: ignore[arg-type]
+    assert len(reads) == len(set(reads)) == len(after["runs"])
     # Metrics recomputed from log.csv (written with %.17g) equal those computed in the run.
     b = {(m["scenario"], m["controller"]): m for m in before["runs"]}
-    for m in after["runs"]:  # type: ignore[union-attr]
-        ref = b[(m["scenario"], m["controller"])]  # type: ignore[index]
+    for m in after["runs"]:
+        ref = b[(m["scenario"], m["controller"])]
         for part in ("whole", "steady"):
             for key in ("e_f", "e_x"):
                 for stat in ("mean", "std", "rms", "max_abs"):
-                    got, want = m[part][key][stat], ref[part][key][stat]  # type: ignore[index]
+                    got, want = m[part][key][stat], ref[part][key][stat]
                     if want is None:  # no steady window in these 1.5 s runs
                         assert got is None
                     else:

@@ -15,7 +15,7 @@ import pytest
 from pneutrack._types import CHANNELS, LOOP_CHANNELS
 from pneutrack.discrete import build_controller
 from pneutrack.errors import ParameterError, RigFault
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import Plant, make_plant
 from pneutrack.results import read_log_csv
 from pneutrack.rig import FakeClock, LifecycleState, RigBackend, run_loop
@@ -30,7 +30,9 @@ from pneutrack.sim import simulate
 NO_LIMIT = {"ref_rate_x": 1e9, "ref_rate_F": 1e12}
 
 
-def step_refs(rig: Rig, n: int, k0: int = 200, dF: float = 500.0, dx: float = 0.05) -> np.ndarray:
+def step_refs(
+    rig: RigParams, n: int, k0: int = 200, dF: float = 500.0, dx: float = 0.05
+) -> np.ndarray:
     refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
     refs[k0:, 0] += dF
     refs[k0:, 1] += dx
@@ -38,12 +40,12 @@ def step_refs(rig: Rig, n: int, k0: int = 200, dF: float = 500.0, dx: float = 0.
 
 
 @pytest.fixture(scope="module")
-def rig() -> Rig:
-    return Rig().with_overrides(safety=NO_LIMIT)
+def rig() -> RigParams:
+    return RigParams().with_overrides(safety=NO_LIMIT)
 
 
 @pytest.fixture(scope="module")
-def plant(rig: Rig) -> Plant:
+def plant(rig: RigParams) -> Plant:
     return make_plant(rig, "rig")
 
 
@@ -51,7 +53,7 @@ def plant(rig: Rig) -> Plant:
 @pytest.mark.parametrize("delay", [0, 1])
 def test_loop_on_sim_backend_equals_simulate(name: str, delay: int) -> None:
     """Fake clock + sim back-end reproduces pneutrack.sim.simulate (same seed), every column."""
-    rig = Rig().with_overrides(safety=NO_LIMIT, timing={"delay_samples": delay})
+    rig = RigParams().with_overrides(safety=NO_LIMIT, timing={"delay_samples": delay})
     plant = make_plant(rig, "rig")
     ctrl = build_controller(rig, name)
     refs = step_refs(rig, 3000)
@@ -72,7 +74,7 @@ def test_loop_on_sim_backend_equals_simulate(name: str, delay: int) -> None:
 
 
 def test_rate_limiter_ramps_steps_with_default_limits() -> None:
-    rig = Rig()  # default [safety]: 2 m/s, 2e5 N/s
+    rig = RigParams()  # default [safety]: 2 m/s, 2e5 N/s
     ctrl = build_controller(rig, "p")
     refs = step_refs(rig, 600)
     res = run_loop(
@@ -97,7 +99,9 @@ def stall_at(clock: FakeClock, k_stall: int, dt_ns: int) -> Callable[[int], None
     return on_read
 
 
-def test_skip_policy_drops_passed_deadlines_and_rig_holds_command(rig: Rig, plant: Plant) -> None:
+def test_skip_policy_drops_passed_deadlines_and_rig_holds_command(
+    rig: RigParams, plant: Plant
+) -> None:
     clock = FakeClock()
     inner = SimBackend(plant, seed=2, n_samples=700)
     be = FaultyBackend(inner, on_read=stall_at(clock, 100, 2_500_000))  # 2.5 Ts late
@@ -115,7 +119,7 @@ def test_skip_policy_drops_passed_deadlines_and_rig_holds_command(rig: Rig, plan
     assert inner.vrig.k == 500
 
 
-def test_catch_up_policy_serves_every_sample(rig: Rig, plant: Plant) -> None:
+def test_catch_up_policy_serves_every_sample(rig: RigParams, plant: Plant) -> None:
     clock = FakeClock()
     be = FaultyBackend(
         SimBackend(plant, seed=2, n_samples=700), on_read=stall_at(clock, 100, 2_500_000)
@@ -137,14 +141,14 @@ def test_catch_up_policy_serves_every_sample(rig: Rig, plant: Plant) -> None:
     assert res.timing.overruns >= 2
 
 
-def test_bad_arguments(rig: Rig, plant: Plant) -> None:
+def test_bad_arguments(rig: RigParams, plant: Plant) -> None:
     ctrl = build_controller(rig, "p")
     be = SimBackend(plant, n_samples=10)
     with pytest.raises(ParameterError, match="overrun policy"):
         run_loop(be, ctrl, step_refs(rig, 5), rig=rig, clock=FakeClock(), overrun="late")
     with pytest.raises(ParameterError, match="shape"):
         run_loop(be, ctrl, np.zeros((5, 3)), rig=rig, clock=FakeClock())
-    other = Rig().with_overrides(timing={"Ts": 2e-3})
+    other = RigParams().with_overrides(timing={"Ts": 2e-3})
     with pytest.raises(ParameterError, match="differs"):
         run_loop(be, build_controller(other, "p"), step_refs(rig, 5), rig=rig, clock=FakeClock())
 
@@ -206,7 +210,7 @@ def test_context_manager_reaches_safe_state_on_every_exit(
     assert any(e["event"] == "safe_state" for e in be.events)
 
 
-def test_keyboard_interrupt_in_loop_leaves_valves_centred(rig: Rig, plant: Plant) -> None:
+def test_keyboard_interrupt_in_loop_leaves_valves_centred(rig: RigParams, plant: Plant) -> None:
     be = SimBackend(plant, seed=0, n_samples=700)
 
     def ctrl_c(k: int) -> None:
@@ -228,7 +232,7 @@ def test_keyboard_interrupt_in_loop_leaves_valves_centred(rig: Rig, plant: Plant
     assert res.backend["final_command_counts"] == [c, c]
 
 
-def test_read_fault_is_a_rig_fault_in_safe_state(rig: Rig, plant: Plant) -> None:
+def test_read_fault_is_a_rig_fault_in_safe_state(rig: RigParams, plant: Plant) -> None:
     def broken(k: int, cF: float, cx: float) -> tuple[float, float]:
         if k == 50:
             raise OSError("cable pulled")
@@ -249,7 +253,7 @@ def test_read_fault_is_a_rig_fault_in_safe_state(rig: Rig, plant: Plant) -> None
 
 
 def test_chunked_log_is_readable_mid_run_and_complete_at_the_end(
-    tmp_path: Path, rig: Rig, plant: Plant
+    tmp_path: Path, rig: RigParams, plant: Plant
 ) -> None:
     path = tmp_path / "log.csv"
     seen: list[int] = []

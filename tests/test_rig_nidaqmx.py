@@ -12,7 +12,7 @@ import pytest
 
 from pneutrack.discrete import build_controller
 from pneutrack.errors import ParameterError
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.rig import FakeClock, LifecycleState, run_loop
 from pneutrack.rig.nidaqmx import NidaqmxBackend, NidaqmxConfig, load_nidaqmx_config
 
@@ -70,7 +70,7 @@ def fake_nidaqmx(volts: Any = None) -> types.SimpleNamespace:
 
 
 def test_configure_creates_the_channels_with_the_calibrated_ranges() -> None:
-    rig = Rig()
+    rig = RigParams()
     mod = fake_nidaqmx()
     be = NidaqmxBackend(rig, NidaqmxConfig(ai_terminal="DIFF"), module=mod)
     with be:
@@ -87,7 +87,7 @@ def test_configure_creates_the_channels_with_the_calibrated_ranges() -> None:
 
 
 def test_volts_to_counts_and_counts_to_volts() -> None:
-    rig = Rig()
+    rig = RigParams()
     mod = fake_nidaqmx(lambda k: (5.0, 2.5))
     with NidaqmxBackend(rig, module=mod) as be:
         cF, cx = be.read(0)
@@ -103,7 +103,7 @@ def test_volts_to_counts_and_counts_to_volts() -> None:
 
 
 def test_out_of_range_clips_and_nan_stays_nan() -> None:
-    rig = Rig()
+    rig = RigParams()
     mod = fake_nidaqmx(lambda k: (12.0, math.nan))
     with NidaqmxBackend(rig, module=mod) as be:
         cF, cx = be.read(0)
@@ -115,7 +115,7 @@ def test_out_of_range_clips_and_nan_stays_nan() -> None:
     "volts, interlock", [((0.0, math.nan), "sensor_nan"), ((0.0, -1.0), "sensor_range")]
 )
 def test_loop_trips_on_bad_inputs_and_centres(volts: tuple[float, float], interlock: str) -> None:
-    rig = Rig()
+    rig = RigParams()
     mod = fake_nidaqmx(lambda k: (0.0, 4.7666666) if k < 20 else volts)
     be = NidaqmxBackend(rig, module=mod)
     refs = np.tile([rig.paper.F0, rig.paper.x0], (100, 1))
@@ -139,7 +139,7 @@ def test_missing_module_is_a_parameter_error(monkeypatch: pytest.MonkeyPatch) ->
         return real_import(name, *a, **kw)
 
     monkeypatch.setattr(builtins, "__import__", no_nidaqmx)
-    be = NidaqmxBackend(Rig())
+    be = NidaqmxBackend(RigParams())
     with pytest.raises(Exception, match="nidaqmx package is not installed"):
         be.configure()
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pneutrack.discrete import build_controller
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import make_plant
 from pneutrack.rig import (
     FakeClock,
@@ -26,7 +26,9 @@ from pneutrack.rig.sim import SimBackend
 from pneutrack.sensors import Calibration
 
 
-def step_refs(rig: Rig, n: int, k0: int = 200, dF: float = 500.0, dx: float = 0.05) -> np.ndarray:
+def step_refs(
+    rig: RigParams, n: int, k0: int = 200, dF: float = 500.0, dx: float = 0.05
+) -> np.ndarray:
     refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
     refs[k0:, 0] += dF
     refs[k0:, 1] += dx
@@ -37,7 +39,7 @@ Fault = Callable[[int, float, float], tuple[float, float]]
 
 
 def run(
-    rig: Rig,
+    rig: RigParams,
     refs: np.ndarray,
     *,
     controller: str = "p",
@@ -76,7 +78,7 @@ def assert_tripped_safe(res: LoopResult, inner: SimBackend, be: RigBackend, inte
 @pytest.mark.parametrize("controller", ["p", "proposed"])
 def test_clean_step_run_trips_nothing(controller: str) -> None:
     """Fig. 8-like steps with the default [safety] table: no interlock fires."""
-    rig = Rig()
+    rig = RigParams()
     res, _, _ = run(rig, step_refs(rig, 4000), controller=controller)
     assert res.status == "completed"
     assert res.interlocks["trips"] == []
@@ -84,7 +86,7 @@ def test_clean_step_run_trips_nothing(controller: str) -> None:
 
 def test_clean_run_at_rest_with_noiseless_quantized_sensors_does_not_trip_stuck() -> None:
     """No sensor noise: the counts repeat for seconds, but the valves stay near centre."""
-    rig = Rig().with_overrides(
+    rig = RigParams().with_overrides(
         sensors={"x_noise": 0.0, "F_noise": 0.0}, safety={"stuck_samples": 50}
     )
     refs = np.tile([rig.paper.F0, rig.paper.x0], (3000, 1))
@@ -94,7 +96,7 @@ def test_clean_run_at_rest_with_noiseless_quantized_sensors_does_not_trip_stuck(
 
 
 def test_soft_position_limit() -> None:
-    rig = Rig().with_overrides(safety={"x_soft_max": 0.17})
+    rig = RigParams().with_overrides(safety={"x_soft_max": 0.17})
     res, inner, be = run(rig, step_refs(rig, 2000))  # x_ref 0.193 > 0.17
     trip = assert_tripped_safe(res, inner, be, "x_soft_limit")
     assert float(trip.values["x_meas"]) > 0.17
@@ -102,7 +104,7 @@ def test_soft_position_limit() -> None:
 
 
 def test_force_limit() -> None:
-    rig = Rig().with_overrides(safety={"F_limit": 300.0})
+    rig = RigParams().with_overrides(safety={"F_limit": 300.0})
     res, inner, be = run(rig, step_refs(rig, 2000, dx=0.0))  # 500 N > 300 N
     trip = assert_tripped_safe(res, inner, be, "force_limit")
     assert abs(float(trip.values["F_meas"])) > 300.0
@@ -110,7 +112,7 @@ def test_force_limit() -> None:
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
 def test_sensor_nan(bad: float) -> None:
-    rig = Rig()
+    rig = RigParams()
     res, inner, be = run(
         rig, step_refs(rig, 500), fault=lambda k, cF, cx: (bad, cx) if k >= 300 else (cF, cx)
     )
@@ -120,7 +122,7 @@ def test_sensor_nan(bad: float) -> None:
 
 @pytest.mark.parametrize("which", ["F0", "Ftop", "x0", "xtop"])
 def test_sensor_out_of_range(which: str) -> None:
-    rig = Rig()
+    rig = RigParams()
     top = Calibration.from_rig(rig).F_top
 
     def fault(k: int, cF: float, cx: float) -> tuple[float, float]:
@@ -140,7 +142,7 @@ def test_sensor_out_of_range(which: str) -> None:
 
 def test_stuck_position_sensor_while_valve_open() -> None:
     """The potentiometer freezes just before a 50 mm step: u_b saturates, x must move."""
-    rig = Rig().with_overrides(safety={"stuck_samples": 100})
+    rig = RigParams().with_overrides(safety={"stuck_samples": 100})
     frozen: dict[str, float] = {}
 
     def fault(k: int, cF: float, cx: float) -> tuple[float, float]:
@@ -158,7 +160,7 @@ def test_stuck_position_sensor_while_valve_open() -> None:
 
 
 def test_stuck_force_sensor_while_valve_open() -> None:
-    rig = Rig().with_overrides(safety={"stuck_samples": 100})
+    rig = RigParams().with_overrides(safety={"stuck_samples": 100})
     res, inner, be = run(
         rig,
         step_refs(rig, 1500, dx=0.0, dF=800.0),
@@ -169,7 +171,7 @@ def test_stuck_force_sensor_while_valve_open() -> None:
 
 
 def test_watchdog_after_consecutive_missed_deadlines() -> None:
-    rig = Rig().with_overrides(safety={"watchdog_missed": 5})
+    rig = RigParams().with_overrides(safety={"watchdog_missed": 5})
     clock = FakeClock()
 
     def stall(k: int) -> None:
@@ -186,7 +188,7 @@ def test_watchdog_after_consecutive_missed_deadlines() -> None:
 
 
 def test_watchdog_counts_consecutive_only() -> None:
-    rig = Rig().with_overrides(safety={"watchdog_missed": 3})
+    rig = RigParams().with_overrides(safety={"watchdog_missed": 3})
     clock = FakeClock()
     res, _, _ = run(
         rig,
@@ -199,7 +201,7 @@ def test_watchdog_counts_consecutive_only() -> None:
 
 
 def test_interlock_unit_order_and_limiter() -> None:
-    rig = Rig()
+    rig = RigParams()
     ilk = Interlocks(rig.safety, Calibration.from_rig(rig), rig.valve.u_max)
     assert ilk.check_reading(0, 0.0, 2048, 1953, 0.0, 0.143) is None
     nan = ilk.check_reading(1, 0.0, math.nan, 0, 0.0, 0.0)

@@ -18,7 +18,7 @@ import pytest
 
 from pneutrack._types import LOOP_CHANNELS
 from pneutrack.discrete import build_controller
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import Plant, make_plant
 from pneutrack.results import SimResult, read_log_csv
 from pneutrack.rig import FakeClock, LoopResult, MonotonicClock, run_loop
@@ -106,7 +106,7 @@ def relaxed_server() -> Iterator[Server]:
     s.stop()
 
 
-def step_refs(rig: Rig, n: int, k0: int = 200) -> np.ndarray:
+def step_refs(rig: RigParams, n: int, k0: int = 200) -> np.ndarray:
     """fig8a's shape: +500 N and +0.05 m steps."""
     refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
     refs[k0:, 0] += 500.0
@@ -282,7 +282,7 @@ def test_server_process_watchdog_on_wall_time(server: Server) -> None:
 @pytest.mark.integration
 def test_loop_against_server_process_tracks_fig8a_like_in_process(relaxed_server: Server) -> None:
     """Lockstep on a fake client clock: with no frame lost the run equals simulate()."""
-    rig = Rig().with_overrides(safety=NO_LIMIT)
+    rig = RigParams().with_overrides(safety=NO_LIMIT)
     plant = make_plant(rig, "rig")
     ctrl = build_controller(rig, "proposed")
     refs = load_scenario("fig8a", rig).references(rig)
@@ -307,7 +307,7 @@ def test_loop_against_server_process_tracks_fig8a_like_in_process(relaxed_server
 @pytest.mark.integration
 def test_loop_against_server_process_in_real_time(relaxed_server: Server) -> None:
     """Two seconds on the wall clock at 1 kHz (watchdog relaxed: the test machine is shared)."""
-    rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
+    rig = RigParams().with_overrides(safety={"watchdog_missed": 1000})
     refs = step_refs(rig, 2000, 500)
     be = UdpBackend("127.0.0.1", relaxed_server.port, rig, timeout=0.5e-3, max_missed=50)
     res = run_loop(be, build_controller(rig, "p"), refs, rig=rig, clock=MonotonicClock())
@@ -320,7 +320,7 @@ def test_loop_against_server_process_in_real_time(relaxed_server: Server) -> Non
 def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
     relaxed_server: Server, tmp_path: Path
 ) -> None:
-    rig = Rig().with_overrides(safety={"watchdog_missed": 1000})
+    rig = RigParams().with_overrides(safety={"watchdog_missed": 1000})
     refs = step_refs(rig, 5000, 100)
     # 40 consecutive silent samples (~40 ms at 1 kHz) declare the server dead: inside the
     # 50 ms the issue allows, and a loaded machine must stall the server that long to fake it.
@@ -362,7 +362,7 @@ def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
 @pytest.mark.integration
 def test_lossy_link_is_counted_and_the_loop_stays_stable() -> None:
     """5 % loss each way plus corruption, duplication and reordering, through a proxy."""
-    rig = Rig().with_overrides(safety=NO_LIMIT)
+    rig = RigParams().with_overrides(safety=NO_LIMIT)
     plant = make_plant(rig, "rig")
     ctrl = build_controller(rig, "proposed")
     refs = step_refs(rig, 3000, 300)

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from pneutrack.errors import ScenarioError
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.scenarios import SCENARIOS, PaperInfo, load_scenario, parse_scenario
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
-def test_builtin_scenarios_load_check_and_round_trip(name: str, rig: Rig) -> None:
+def test_builtin_scenarios_load_check_and_round_trip(name: str, rig: RigParams) -> None:
     sc = load_scenario(name, rig)
     assert sc.name == name and sc.steady and sc.paper.figure and sc.paper.controllers
     again = parse_scenario(tomllib.loads(sc.to_toml()), sc.source)
@@ -93,14 +93,14 @@ def test_bad_paper_metadata_is_refused(tmp_path: Path, text: str, needle: str) -
     assert "scenario 'a'" in str(exc.value)
 
 
-def test_fig7a_references(rig: Rig) -> None:
+def test_fig7a_references(rig: RigParams) -> None:
     r = load_scenario("fig7a").references(rig)
     k = round(0.5 / rig.timing.Ts)
     np.testing.assert_array_equal(r[k - 1], [0.0, 0.143])
     np.testing.assert_allclose(r[k], [500.0, 0.193], rtol=1e-15, atol=0)
 
 
-def test_sine_starts_at_zero_and_has_its_amplitude(rig: Rig) -> None:
+def test_sine_starts_at_zero_and_has_its_amplitude(rig: RigParams) -> None:
     sc = load_scenario("fig10b")
     t = np.arange(0, 8, 1e-3)
     d = sc.deviations(t)
@@ -134,7 +134,7 @@ def test_sine_starts_at_zero_and_has_its_amplitude(rig: Rig) -> None:
     ],
 )
 def test_malformed_or_out_of_range_files_are_refused(
-    tmp_path: Path, rig: Rig, text: str, needle: str
+    tmp_path: Path, rig: RigParams, text: str, needle: str
 ) -> None:
     f = tmp_path / "s.toml"
     f.write_text(text)

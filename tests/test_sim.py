@@ -8,14 +8,14 @@ import pytest
 from pneutrack._types import CHANNELS
 from pneutrack.discrete import build_controller
 from pneutrack.errors import ParameterError, SimulationDiverged
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import Plant, make_plant
 from pneutrack.rig.virtual import VirtualRig
 from pneutrack.scenarios import load_scenario
 from pneutrack.sim import simulate
 
 
-def _steps(n: int, k0: int, dF: float, dx: float, rig: Rig) -> np.ndarray:
+def _steps(n: int, k0: int, dF: float, dx: float, rig: RigParams) -> np.ndarray:
     r = np.zeros((n, 2))
     r[:, 0] = rig.paper.F0 + np.where(np.arange(n) >= k0, dF, 0.0)
     r[:, 1] = rig.paper.x0 + np.where(np.arange(n) >= k0, dx, 0.0)
@@ -34,7 +34,7 @@ def test_p_controller_settles_where_eqs_7_to_13_say() -> None:
     F = (F_bias + G F_r) / (1 + G), G = 2 (A1 + A2) k_qa K_PF / k_p0 (= 37.86 for Table 1),
     q = k_qa K_PF (F_r - F), x = x_r - q / (k_qb K_PX).
     """
-    rig = Rig().with_overrides(paper={"F_c": 0.0})
+    rig = RigParams().with_overrides(paper={"F_c": 0.0})
     p, d = rig.paper, rig.design
     plant = make_plant(rig, "paper")
     ctrl = build_controller(rig, "p")
@@ -56,7 +56,7 @@ def test_p_controller_settles_where_eqs_7_to_13_say() -> None:
 
 def test_halving_the_step_shrinks_the_error_as_rk4_predicts() -> None:
     """A smooth loop (viscous friction, no saturation): error(h) ~ h^4, ratio 16 per halving."""
-    rig = Rig()
+    rig = RigParams()
     plant = make_plant(rig, "paper").with_viscous_friction_only()
     ctrl = build_controller(rig, "p")
     refs = _steps(600, 100, 20.0, 0.002, rig)
@@ -68,7 +68,7 @@ def test_halving_the_step_shrinks_the_error_as_rk4_predicts() -> None:
 
 
 def test_default_substeps_are_within_0p1_percent_of_ten_times_finer(
-    rig: Rig, rig_plant: Plant
+    rig: RigParams, rig_plant: Plant
 ) -> None:
     """Justifies [timing] substeps = 2: fig7a with P on the rig, 10 s, noise off."""
     ctrl = build_controller(rig, "p")
@@ -81,7 +81,7 @@ def test_default_substeps_are_within_0p1_percent_of_ten_times_finer(
         assert rel < 1e-3, (ch, rel)
 
 
-def test_result_layout_and_determinism(rig: Rig, rig_plant: Plant) -> None:
+def test_result_layout_and_determinism(rig: RigParams, rig_plant: Plant) -> None:
     ctrl = build_controller(rig, "proposed")
     refs = load_scenario("fig8a").with_duration(1.0).references(rig)
     a = simulate(rig_plant, ctrl, refs, seed=3)
@@ -98,13 +98,13 @@ def test_result_layout_and_determinism(rig: Rig, rig_plant: Plant) -> None:
     assert np.abs(a["u_a"]).max() <= rig.valve.u_max
 
 
-def test_paper_plant_sensors_are_ideal(rig: Rig, paper_plant: Plant) -> None:
+def test_paper_plant_sensors_are_ideal(rig: RigParams, paper_plant: Plant) -> None:
     res = simulate(paper_plant, build_controller(rig, "p"), _steps(300, 10, 100.0, 0.01, rig))
     np.testing.assert_array_equal(res["F_meas"], res["F"])
     np.testing.assert_array_equal(res["x_meas"], res["x"])
 
 
-def test_computation_delay_shifts_the_command_by_one_sample(rig: Rig) -> None:
+def test_computation_delay_shifts_the_command_by_one_sample(rig: RigParams) -> None:
     r1 = rig.with_overrides(timing={"delay_samples": 1})
     plant0, plant1 = make_plant(rig, "rig"), make_plant(r1, "rig")
     refs = _steps(50, 5, 100.0, 0.01, rig)
@@ -116,7 +116,7 @@ def test_computation_delay_shifts_the_command_by_one_sample(rig: Rig) -> None:
     assert kd == k + 1
 
 
-def test_virtual_rig_reproduces_simulate_at_count_level(rig: Rig, rig_plant: Plant) -> None:
+def test_virtual_rig_reproduces_simulate_at_count_level(rig: RigParams, rig_plant: Plant) -> None:
     ctrl = build_controller(rig, "proposed")
     refs = load_scenario("fig8a").with_duration(0.8).references(rig)
     ref = simulate(rig_plant, ctrl, refs, seed=11)
@@ -149,7 +149,7 @@ def test_virtual_rig_reproduces_simulate_at_count_level(rig: Rig, rig_plant: Pla
     )
 
 
-def test_divergence_raises_with_the_partial_result(rig: Rig, paper_plant: Plant) -> None:
+def test_divergence_raises_with_the_partial_result(rig: RigParams, paper_plant: Plant) -> None:
     from pneutrack.discrete import StateSpaceController
 
     # Positive feedback on F drives the paper plant's unconstrained pressures below zero.
@@ -166,7 +166,7 @@ def test_divergence_raises_with_the_partial_result(rig: Rig, paper_plant: Plant)
     assert "pressure" in str(exc.value) and f"t = {part.t[-1]:.4f} s" in str(exc.value)
 
 
-def test_virtual_rig_refuses_to_run_on_past_a_divergence(rig: Rig) -> None:
+def test_virtual_rig_refuses_to_run_on_past_a_divergence(rig: RigParams) -> None:
     """A valve too fast for RK4 at the default step makes the virtual rig diverge; it must
     raise at the sample where simulate() would stop, not go on reporting frozen counts."""
     from pneutrack.errors import RigFault
@@ -184,7 +184,7 @@ def test_virtual_rig_refuses_to_run_on_past_a_divergence(rig: Rig) -> None:
     assert 0 < vr.k < 4000
 
 
-def test_bad_references_are_refused(rig: Rig, paper_plant: Plant) -> None:
+def test_bad_references_are_refused(rig: RigParams, paper_plant: Plant) -> None:
     ctrl = build_controller(rig, "p")
     with pytest.raises(ParameterError, match="shape"):
         simulate(paper_plant, ctrl, np.zeros((10, 3)))

@@ -14,7 +14,7 @@ from pneutrack.errors import (
     ScenarioError,
     SimulationDiverged,
 )
-from pneutrack.params import Rig, load_rig
+from pneutrack.params import RigParams, load_rig
 
 __version__ = "0.1.0"
 
@@ -24,7 +24,7 @@ __all__ = [
     "DesignError",
     "ParameterError",
     "PneutrackError",
-    "Rig",
+    "RigParams",
     "RigFault",
     "ScenarioError",
     "SimulationDiverged",

@@ -1,6 +1,6 @@
 """The paper's controller design: derived quantities, transfer functions, minimal realizations.
 
-:func:`design` turns a :class:`~pneutrack.params.Rig` into a frozen :class:`Design` that holds
+:func:`design` turns a :class:`~pneutrack.params.RigParams` into a frozen :class:`Design` that holds
 every derived quantity and transfer function of Section 4 (SI units throughout):
 
 * internal model ``Hm = diag(beta/(s+beta), alpha/(s+c)^3)``, ``c = alpha^(1/3)`` (Eqs. 17, 28),
@@ -66,7 +66,7 @@ from pneutrack.lti import (
     static,
     tf,
 )
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 
 if TYPE_CHECKING:
     import control
@@ -100,7 +100,7 @@ class Design:
 
     Attributes
     ----------
-    rig : Rig
+    rig : RigParams
         The rig the design was computed from.
     eta : float
         kappa R T_atm / V0 [Pa/kg], Eq. (11).
@@ -126,7 +126,7 @@ class Design:
         Transfer functions of Eqs. (17)-(18), (25)-(29), (31).
     """
 
-    rig: Rig
+    rig: RigParams
     eta: float
     K_E: float
     leak: float
@@ -164,12 +164,12 @@ class Design:
 
 
 @functools.lru_cache(maxsize=128)
-def design(rig: Rig) -> Design:
+def design(rig: RigParams) -> Design:
     """Compute the paper's design from ``rig.paper`` and ``rig.design``.
 
     Parameters
     ----------
-    rig : Rig
+    rig : RigParams
 
     Returns
     -------

@@ -36,7 +36,7 @@ from pneutrack.design import Design, assemble, check_name, design, realize
 from pneutrack.errors import DesignError
 from pneutrack.loops import closed_loop_check
 from pneutrack.lti import SS, discretize
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 
 __all__ = [
     "StateSpaceController",
@@ -342,7 +342,7 @@ def _sampled(d: Design, name: str, method: str) -> SS:
 
 
 def build_controller(
-    rig: Rig,
+    rig: RigParams,
     name: str,
     *,
     method: str = "tustin",
@@ -353,7 +353,7 @@ def build_controller(
 
     Parameters
     ----------
-    rig : Rig
+    rig : RigParams
     name : {'p', 'noninteracting', 'proposed'}
     method : {'tustin', 'zoh'}
         Tustin (bilinear, default) or zero-order hold on the controller's input.
@@ -398,7 +398,7 @@ def build_controller(
 
 
 def export_design(
-    rig: Rig, name: str, method: str = "tustin", anti_windup: bool = False
+    rig: RigParams, name: str, method: str = "tustin", anti_windup: bool = False
 ) -> dict[str, object]:
     """The controller ``name`` as a JSON-ready dict (SI units, deviations from (F0, x0)).
 

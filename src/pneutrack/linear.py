@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack._types import JsonDict
-from pneutrack.params import PaperParams, Rig
+from pneutrack.params import PaperParams, RigParams
 from pneutrack.plant import NX, PAPER, Plant
 
 if TYPE_CHECKING:
@@ -324,7 +324,7 @@ def compare(plant: Plant, omega: Array = DEFAULT_OMEGA) -> Comparison:
     )
 
 
-def rig_summary(rig: Rig) -> dict[str, float]:
+def rig_summary(rig: RigParams) -> dict[str, float]:
     """eta, K_E and the leak pole of ``rig`` (Eq. 11)."""
     p = rig.paper
     return {"eta": p.eta, "K_E": p.K_E, "leak_pole": -p.eta * p.k_p0}

@@ -1,6 +1,6 @@
 """Rig parameters: the paper's Table 1 plus everything a real rig needs.
 
-A :class:`Rig` is an immutable, validated set of tables. Its defaults are the paper's
+A :class:`RigParams` is an immutable, validated set of tables. Its defaults are the paper's
 Table 1 and design gains; every other value is an *assumption* documented on its field
 (meaning, unit, source or reason). A TOML rig file overrides any subset::
 
@@ -40,7 +40,7 @@ __all__ = [
     "SensorParams",
     "TimingParams",
     "SafetyParams",
-    "Rig",
+    "RigParams",
     "load_rig",
     "rig_to_toml",
 ]
@@ -404,7 +404,7 @@ _TABLES: dict[str, type[_Table]] = {
 
 
 @dataclass(frozen=True)
-class Rig:
+class RigParams:
     """A complete, validated rig: one attribute per TOML table.
 
     Cross-table checks (soft limits inside the stroke, breakaway above Coulomb friction,
@@ -483,7 +483,7 @@ class Rig:
         )
 
     @classmethod
-    def from_mapping(cls, data: Mapping[str, Any], base: Rig | None = None) -> Rig:
+    def from_mapping(cls, data: Mapping[str, Any], base: RigParams | None = None) -> RigParams:
         """Build a rig from nested tables (as parsed from TOML), overriding ``base``.
 
         Raises
@@ -510,9 +510,9 @@ class Rig:
             updates[tname] = replace(current, **dict(tvalue))
         return replace(base, **cast(dict[str, Any], updates))
 
-    def with_overrides(self, **tables: Mapping[str, Any]) -> Rig:
+    def with_overrides(self, **tables: Mapping[str, Any]) -> RigParams:
         """Return a copy with ``table={key: value}`` overrides, validated."""
-        return Rig.from_mapping(tables, base=self)
+        return RigParams.from_mapping(tables, base=self)
 
     def to_dict(self) -> dict[str, dict[str, float | int | bool]]:
         """Every table as plain dicts (JSON/TOML ready, SI units)."""
@@ -537,7 +537,7 @@ def read_toml(path: str | Path, label: str, error: type[Exception]) -> dict[str,
         raise error(f"{label} {str(p)!r} is not valid TOML: {exc}") from None
 
 
-def load_rig(path: str | Path | None) -> Rig:
+def load_rig(path: str | Path | None) -> RigParams:
     """Read a TOML rig file on top of the defaults (``None`` gives the defaults).
 
     Raises
@@ -546,11 +546,11 @@ def load_rig(path: str | Path | None) -> Rig:
         The file is missing or unreadable, is not valid TOML, or holds a bad key or value.
     """
     if path is None:
-        return Rig()
+        return RigParams()
     p = Path(path)
     data = read_toml(p, "rig file", ParameterError)
     try:
-        return Rig.from_mapping(data)
+        return RigParams.from_mapping(data)
     except ParameterError as exc:
         raise ParameterError(f"rig file {str(p)!r}: {exc}") from None
 
@@ -563,7 +563,7 @@ def _toml_value(v: float | int | bool) -> str:
     return repr(float(v))
 
 
-def rig_to_toml(rig: Rig) -> str:
+def rig_to_toml(rig: RigParams) -> str:
     """Serialize every table of ``rig`` as TOML that :func:`load_rig` reads back exactly."""
     lines: list[str] = []
     for name, table in rig.to_dict().items():

@@ -31,7 +31,7 @@ import numpy as np
 
 from pneutrack._types import CHANNELS, LOOP_CHANNELS, Array, JsonDict
 from pneutrack.errors import ParameterError
-from pneutrack.params import Rig, rig_to_toml
+from pneutrack.params import RigParams, rig_to_toml
 
 __all__ = [
     "SimResult",
@@ -208,7 +208,7 @@ def read_log_csv(path: str | Path, meta: dict[str, Any] | None = None) -> SimRes
 def make_manifest(
     *,
     command: Sequence[str] | None,
-    rig: Rig,
+    rig: RigParams,
     seed: int | None,
     extra: Mapping[str, Any] | None = None,
 ) -> JsonDict:
@@ -239,7 +239,7 @@ def save_run(
     out: str | Path,
     result: SimResult,
     *,
-    rig: Rig,
+    rig: RigParams,
     seed: int | None,
     command: Sequence[str] | None,
     controller: Mapping[str, Any] | None = None,

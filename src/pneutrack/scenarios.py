@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 
 from pneutrack._types import CONTROLLERS
 from pneutrack.errors import ScenarioError
-from pneutrack.params import Rig, read_toml
+from pneutrack.params import RigParams, read_toml
 
 __all__ = [
     "SCENARIOS",
@@ -168,7 +168,7 @@ class Scenario:
         return tuple(s.height for s in sorted(self.steps, key=lambda s: s.t)
                      if s.channel == channel and s.height != 0.0)  # fmt: skip
 
-    def n_samples(self, rig: Rig) -> int:
+    def n_samples(self, rig: RigParams) -> int:
         """Number of control samples: round(duration / Ts)."""
         return max(1, int(round(self.duration / rig.timing.Ts)))
 
@@ -183,7 +183,7 @@ class Scenario:
             out[:, col[w.channel]] += np.where(t >= w.t - 1e-12, w.amplitude * np.sin(arg), 0.0)
         return out
 
-    def references(self, rig: Rig) -> Array:
+    def references(self, rig: RigParams) -> Array:
         """Absolute references (F_ref [N], x_ref [m]) at t_k = k Ts, shape (n, 2)."""
         t = np.arange(self.n_samples(rig), dtype=np.float64) * rig.timing.Ts
         r = self.deviations(t)
@@ -191,7 +191,7 @@ class Scenario:
         r[:, 1] += rig.paper.x0
         return r
 
-    def check(self, rig: Rig) -> None:
+    def check(self, rig: RigParams) -> None:
         """Refuse references outside the soft position limits or the force limit.
 
         Raises
@@ -418,7 +418,7 @@ def _parse_paper(where: str, name: str, data: Mapping[str, Any]) -> PaperInfo:
     return PaperInfo(fig, tuple(pc), cw)
 
 
-def load_scenario(name_or_path: str | Path, rig: Rig | None = None) -> Scenario:
+def load_scenario(name_or_path: str | Path, rig: RigParams | None = None) -> Scenario:
     """A builtin scenario by name (see :data:`SCENARIOS`) or a TOML file by path.
 
     With ``rig`` the references are checked against its [safety] limits.

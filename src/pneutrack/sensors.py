@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from pneutrack._types import Array
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 
 __all__ = [
     "Calibration",
@@ -130,7 +130,7 @@ class Calibration:
     centre: float
 
     @classmethod
-    def from_rig(cls, rig: Rig) -> Calibration:
+    def from_rig(cls, rig: RigParams) -> Calibration:
         """The calibration of ``rig.sensors``."""
         s = rig.sensors
         return cls(
@@ -204,7 +204,7 @@ class SensorModel:
     noise_std: tuple[float, float]
 
 
-def sensor_model(rig: Rig, ideal: bool) -> SensorModel:
+def sensor_model(rig: RigParams, ideal: bool) -> SensorModel:
     """Sensor and D/A model of ``rig`` (``ideal`` bypasses noise and quantization)."""
     s = rig.sensors
     sc = Calibration.from_rig(rig).vector(ideal)

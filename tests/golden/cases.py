@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 if TYPE_CHECKING:
     from pneutrack.discrete import StateSpaceController
-    from pneutrack.params import Rig
+    from pneutrack.params import RigParams
     from pneutrack.plant import Plant
     from pneutrack.results import SimResult
 
@@ -83,7 +83,7 @@ def all_cases() -> list[Case]:
 
 
 @functools.cache
-def _rig() -> Rig:
+def _rig() -> RigParams:
     from pneutrack.params import load_rig
 
     return load_rig(None)

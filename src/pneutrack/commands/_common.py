@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 from pneutrack._types import CONTROLLERS, METHODS, PLANTS
 
 if TYPE_CHECKING:
-    from pneutrack.params import Rig
+    from pneutrack.params import RigParams
     from pneutrack.scenarios import Scenario
 
 
@@ -92,7 +92,7 @@ def add_design_overrides(p: argparse.ArgumentParser) -> None:
     )
 
 
-def load_scenario_args(args: argparse.Namespace, rig: Rig) -> Scenario:
+def load_scenario_args(args: argparse.Namespace, rig: RigParams) -> Scenario:
     """The scenario of ``--scenario``, cut to ``--duration`` if given, checked against ``rig``."""
     from pneutrack.scenarios import load_scenario
 
@@ -103,7 +103,7 @@ def load_scenario_args(args: argparse.Namespace, rig: Rig) -> Scenario:
     return scenario
 
 
-def load_rig_args(args: argparse.Namespace) -> Rig:
+def load_rig_args(args: argparse.Namespace) -> RigParams:
     """The rig of ``--rig`` with any ``--K-PF/--K-PX/--omega-f`` overrides applied."""
     from pneutrack.params import load_rig
 

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 from pneutrack.commands._common import add_controller, add_design_overrides, add_rig, load_rig_args
 
 if TYPE_CHECKING:
-    from pneutrack.params import Rig
+    from pneutrack.params import RigParams
 
 NAME = "design"
 HELP = "print the controller design (Eqs. 17-31) and optionally export it as JSON"
@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def describe_design(rig: Rig, name: str = "proposed") -> str:
+def describe_design(rig: RigParams, name: str = "proposed") -> str:
     """Human-readable summary: derived quantities and every transfer function of Section 4.
 
     What ``pneutrack design`` prints. SI units; s in rad/s.

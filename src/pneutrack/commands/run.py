@@ -29,7 +29,7 @@ from pneutrack.commands._common import (
 )
 
 if TYPE_CHECKING:
-    from pneutrack.params import Rig
+    from pneutrack.params import RigParams
     from pneutrack.rig.interface import RigBackend
 
 NAME = "run"
@@ -94,7 +94,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def make_backend(
     spec: str,
-    rig: Rig,
+    rig: RigParams,
     *,
     seed: int,
     fast: bool,

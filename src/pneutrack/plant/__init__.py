@@ -41,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack.errors import ParameterError
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant.calibration import (
     ValveCalibration,
     calibrate_valves,
@@ -109,7 +109,7 @@ class Plant:
 
     name: str
     kind: int
-    rig: Rig
+    rig: RigParams
     pp: Array
     calibration: ValveCalibration | None
     equilibrium: Equilibrium
@@ -143,7 +143,7 @@ class Plant:
 
 
 def _assemble(
-    rig: Rig,
+    rig: RigParams,
     name: str,
     kind: int,
     pp: Array,
@@ -160,12 +160,12 @@ def _assemble(
     return Plant(name, kind, rig, pp, cal, Equilibrium(X, u0, pressures))
 
 
-def make_plant(rig: Rig, name: str = "rig") -> Plant:
+def make_plant(rig: RigParams, name: str = "rig") -> Plant:
     """Build the ``'paper'`` or ``'rig'`` plant of ``rig`` at its equilibrium.
 
     Parameters
     ----------
-    rig : Rig
+    rig : RigParams
     name : str
         ``'paper'`` (Eqs. 1-10) or ``'rig'`` (the virtual rig, calibrated to Table 1 by
         :func:`pneutrack.plant.calibration.calibrated_rig`).

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack.errors import ParameterError
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant.equilibrium import EQ_BEYOND_UMAX, EQ_NONE, EQ_OK, TOL, equilibrium_rig
 from pneutrack.plant.packed import (
     I_CA,
@@ -98,7 +98,7 @@ def _unit_gains(pp: Array, P1: float, P2: float) -> tuple[float, float, float, f
 
 
 def calibrate_valves(
-    rig: Rig, P_cap: float | None = None, P_rod: float | None = None
+    rig: RigParams, P_cap: float | None = None, P_rod: float | None = None
 ) -> ValveCalibration:
     """Choose the rig's conductances so its linearization reproduces Table 1.
 
@@ -218,7 +218,7 @@ def _fixed_point(
 
 
 def calibration_result(
-    rig: Rig, C: Array | tuple[float, float, float], P: Array, kq: Array, kp: Array
+    rig: RigParams, C: Array | tuple[float, float, float], P: Array, kq: Array, kp: Array
 ) -> ValveCalibration:
     """The :class:`ValveCalibration` of converged conductances C = (C_a, C_b, C_leak).
 
@@ -242,7 +242,7 @@ def calibration_result(
     )
 
 
-def calibrated_rig(rig: Rig) -> tuple[ValveCalibration, Array, Array, Array]:
+def calibrated_rig(rig: RigParams) -> tuple[ValveCalibration, Array, Array, Array]:
     """Calibrate the rig's conductances at its own equilibrium (fixed-point iteration).
 
     Returns

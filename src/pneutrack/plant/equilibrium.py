@@ -22,7 +22,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant.packed import (
     I_A1,
     I_A2,
@@ -51,7 +51,7 @@ _MAX_ITER = 50
 _MAX_HALVINGS = 40
 
 
-def equilibrium_paper(rig: Rig) -> tuple[Array, Array]:
+def equilibrium_paper(rig: RigParams) -> tuple[Array, Array]:
     """Closed-form equilibrium of the paper plant (Eqs. 5-10 at rest).
 
     Returns

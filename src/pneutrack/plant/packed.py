@@ -1,7 +1,7 @@
 """The packed parameter vector ``pp`` that every compiled plant kernel reads.
 
 The kernels see only arrays and scalars: :func:`pack_parameters` flattens a
-:class:`~pneutrack.params.Rig` (and the rig's valve conductances) into one float64 vector,
+:class:`~pneutrack.params.RigParams` (and the rig's valve conductances) into one float64 vector,
 and the ``I_*`` constants name its entries (compile-time constants for numba). A few
 reciprocals are stored too, because divisions dominate the rig's right-hand side.
 """
@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 
 __all__ = ["PAPER", "RIG", "NX", "NPP", "RHO0", "T0_ISO", "pack_parameters"]
 
@@ -35,13 +35,13 @@ T0_ISO = 293.15  # K
 
 
 def pack_parameters(
-    rig: Rig, kind: int, C_a: float = 0.0, C_b: float = 0.0, C_leak: float = 0.0
+    rig: RigParams, kind: int, C_a: float = 0.0, C_b: float = 0.0, C_leak: float = 0.0
 ) -> Array:
     """The packed parameters of plant ``kind`` (``PAPER`` or ``RIG``) for ``rig``.
 
     Parameters
     ----------
-    rig : Rig
+    rig : RigParams
         Table 1 and the rig's assumptions.
     kind : int
         ``PAPER`` or ``RIG``; the paper plant's breakaway force is F_c, the rig's F_s.

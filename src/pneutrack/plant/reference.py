@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy.optimize import fsolve
 
 from pneutrack.errors import ParameterError
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.plant import RIG, Plant, _assemble
 from pneutrack.plant.calibration import (
     ValveCalibration,
@@ -38,7 +38,7 @@ Array = NDArray[np.float64]
 _SCALE = np.array([P_SCALE, P_SCALE, U_SCALE])
 
 
-def equilibrium_rig_fsolve(rig: Rig, pp: Array) -> tuple[Array, Array]:
+def equilibrium_rig_fsolve(rig: RigParams, pp: Array) -> tuple[Array, Array]:
     """Solve, per cylinder, G_1 = G_2 = 0 and A1 P_1 - A2 P_2 = F0/2 for (P_1, P_2, u)."""
     p = rig.paper
     P = np.zeros(4)
@@ -77,7 +77,7 @@ def equilibrium_rig_fsolve(rig: Rig, pp: Array) -> tuple[Array, Array]:
     return P, u0
 
 
-def calibrated_rig_fsolve(rig: Rig) -> tuple[ValveCalibration, Array, Array, Array]:
+def calibrated_rig_fsolve(rig: RigParams) -> tuple[ValveCalibration, Array, Array, Array]:
     """:func:`pneutrack.plant.calibration.calibrated_rig` with fsolve, in Python."""
     p = rig.paper
     cal = calibrate_valves(rig)
@@ -99,7 +99,7 @@ def calibrated_rig_fsolve(rig: Rig) -> tuple[ValveCalibration, Array, Array, Arr
     return calibration_result(rig, (C_a, C_b, C_leak), P, kq, kp), pp, P, u0
 
 
-def make_plant_fsolve(rig: Rig) -> Plant:
+def make_plant_fsolve(rig: RigParams) -> Plant:
     """The ``'rig'`` plant of ``rig`` calibrated by :func:`calibrated_rig_fsolve`."""
     cal, pp, P, u0 = calibrated_rig_fsolve(rig)
     return _assemble(rig, "rig", RIG, pp, cal, P, u0)

@@ -38,7 +38,7 @@ from pneutrack._types import JSON, JSONObject
 from pneutrack.codec import to_json
 from pneutrack.errors import ParameterError
 from pneutrack.metrics import RunMetrics, run_metrics
-from pneutrack.params import Rig, load_rig
+from pneutrack.params import RigParams, load_rig
 from pneutrack.results import SimResult, read_json, read_log_csv
 from pneutrack.scenarios import Scenario, load_scenario
 
@@ -227,7 +227,7 @@ class RunDir:
     path : Path
     manifest : mapping
         ``manifest.json`` as written (JSON object).
-    rig : Rig
+    rig : RigParams
         From ``rig.toml``.
     scenario : Scenario
         From ``scenario.toml``.
@@ -240,7 +240,7 @@ class RunDir:
 
     path: Path
     manifest: JSONObject
-    rig: Rig
+    rig: RigParams
     scenario: Scenario
     result: SimResult
     cut_row: bool

@@ -33,7 +33,7 @@ from pneutrack.codec import Record, as_object, decode, to_json
 from pneutrack.errors import ParameterError
 from pneutrack.lti import LinearSummary
 from pneutrack.metrics import InteractionMetrics, RunMetrics
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.scenarios import SCENARIOS, Scenario, load_scenario
 
 __all__ = [
@@ -249,7 +249,7 @@ class RigFigures:
     B: float
 
     @classmethod
-    def of(cls, rig: Rig) -> RigFigures:
+    def of(cls, rig: RigParams) -> RigFigures:
         return cls(
             u_max=rig.valve.u_max,
             lsb_x=rig.sensors.lsb("x"),

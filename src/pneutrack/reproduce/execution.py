@@ -21,7 +21,7 @@ import numpy as np
 
 from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.metrics import run_metrics
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.report.summary import ReproduceSummary, RunRecord, controller_order
 from pneutrack.reproduce.planning import RunSpec, plan
 from pneutrack.reproduce.summary import StepResponses, linear_loops, step_responses, summarize
@@ -82,7 +82,7 @@ class RunOutcome:
 Progress = Callable[[int, int, RunOutcome], None]
 
 
-def record_of(result: SimResult, spec: RunSpec, rig: Rig) -> RunRecord:
+def record_of(result: SimResult, spec: RunSpec, rig: RigParams) -> RunRecord:
     """The run's :class:`RunRecord`: :func:`pneutrack.metrics.run_metrics` and the spec."""
     m = run_metrics(
         result,
@@ -98,7 +98,7 @@ def record_of(result: SimResult, spec: RunSpec, rig: Rig) -> RunRecord:
 
 def execute(
     spec: RunSpec,
-    rig: Rig,
+    rig: RigParams,
     out: str,
     command: Sequence[str] | None,
     figures: bool = True,
@@ -186,7 +186,7 @@ def overlay(
     return str(base / "overlay.png")
 
 
-def design_figures(out: str, rig: Rig, controllers: Sequence[str], svg: bool = False) -> str:
+def design_figures(out: str, rig: RigParams, controllers: Sequence[str], svg: bool = False) -> str:
     """Worker: controllers' and closed loops' frequency responses with H(s)."""
     from pneutrack.design import design
     from pneutrack.loops import frequency_response
@@ -211,7 +211,7 @@ def design_figures(out: str, rig: Rig, controllers: Sequence[str], svg: bool = F
     return str(fdir)
 
 
-def warm_up(rig: Rig, plant: str) -> None:
+def warm_up(rig: RigParams, plant: str) -> None:
     """Compile (or load from numba's cache) every kernel a run needs, in this process.
 
     Called before the pool forks its workers: they inherit the compiled code instead of
@@ -257,7 +257,7 @@ def write_reports(out: Path, summary: ReproduceSummary) -> None:
 
 def reproduce(
     out: str | Path = DEFAULT_OUT,
-    rig: Rig | None = None,
+    rig: RigParams | None = None,
     *,
     plant: str = "rig",
     seed: int = 0,
@@ -276,7 +276,7 @@ def reproduce(
     ----------
     out : path
         Output directory (created; existing run directories are overwritten).
-    rig : Rig, optional
+    rig : RigParams, optional
         Default Table 1 and the documented assumptions.
     plant : {'rig', 'paper'}
     seed : int
@@ -297,7 +297,7 @@ def reproduce(
     ReproduceSummary
         What ``OUT/metrics.json`` holds (:func:`~pneutrack.reproduce.summary.summarize`).
     """
-    rig = rig if rig is not None else Rig()
+    rig = rig if rig is not None else RigParams()
     if jobs < 1:
         raise ParameterError(f"jobs = {jobs}: allowed >= 1")
     specs = plan(

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 
 from pneutrack._types import CONTROLLERS
 from pneutrack.errors import ParameterError, ScenarioError
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.report.summary import Group, Variant
 from pneutrack.scenarios import SCENARIOS, PaperInfo, Scenario, Step, load_scenario
 
@@ -120,7 +120,7 @@ def diagnostic_scenario(base: Scenario, suffix: str, what: str) -> Scenario:
 
 
 def plan(
-    rig: Rig,
+    rig: RigParams,
     *,
     scenarios: Sequence[str] | None = None,
     controllers: Sequence[str] | None = None,
@@ -133,7 +133,7 @@ def plan(
 
     Parameters
     ----------
-    rig : Rig
+    rig : RigParams
     scenarios : sequence of str, optional
         Builtin names or TOML paths; default every builtin (:data:`~pneutrack.scenarios.SCENARIOS`).
     controllers : sequence of str, optional

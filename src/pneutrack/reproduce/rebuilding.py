@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from pneutrack.errors import ParameterError
-from pneutrack.params import Rig, load_rig
+from pneutrack.params import RigParams, load_rig
 from pneutrack.report.summary import Group, ReproduceSummary, RunRecord, controller_order
 from pneutrack.reproduce.execution import (
     design_figures,
@@ -167,7 +167,7 @@ def rebuild(
 def _figures(
     ex: ProcessPoolExecutor | None,
     out: Path,
-    rig: Rig,
+    rig: RigParams,
     records: list[RunRecord],
     loaded: dict[str, _Loaded],
     svg: bool = False,

@@ -26,7 +26,7 @@ from pneutrack.metrics import (
     normalized_step_response,
     response_spread,
 )
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.report.claims import evaluate_claims
 from pneutrack.report.summary import (
     Catalogue,
@@ -64,7 +64,7 @@ def step_responses(
     )
 
 
-def linear_loops(rig: Rig, controllers: Sequence[str]) -> dict[str, LinearSummary]:
+def linear_loops(rig: RigParams, controllers: Sequence[str]) -> dict[str, LinearSummary]:
     """:func:`pneutrack.loops.linear_summary` of each controller, as report records."""
     from pneutrack.design import design
     from pneutrack.loops import linear_summary
@@ -115,7 +115,7 @@ def _invariance(
 
 def summarize(
     runs: Sequence[RunRecord],
-    rig: Rig,
+    rig: RigParams,
     responses: Callable[[RunRecord], StepResponses],
     linear: Mapping[str, LinearSummary] | None = None,
 ) -> ReproduceSummary:
@@ -125,7 +125,7 @@ def summarize(
     ----------
     runs : sequence of RunRecord
         Every run, in any order (sorted here: paper order, then controller order).
-    rig : Rig
+    rig : RigParams
         The figures the claims quote (valve limit, A/D counts, friction).
     responses : callable
         ``responses(run)``: the run's :func:`step_responses`; asked only for the step runs

@@ -53,7 +53,7 @@ from numpy.typing import NDArray
 from pneutrack._types import LOOP_CHANNELS, OVERRUN_POLICIES, JsonDict
 from pneutrack.discrete import StateSpaceController
 from pneutrack.errors import ParameterError, RigFault
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.results import SimResult, TimingStats, timing_stats
 from pneutrack.rig.clock import Clock, MonotonicClock
 from pneutrack.rig.interface import LifecycleState, RigBackend
@@ -129,7 +129,7 @@ def run_loop(
     controller: StateSpaceController,
     references: Array,
     *,
-    rig: Rig,
+    rig: RigParams,
     clock: Clock | None = None,
     perf_ns: Callable[[], int] | None = None,
     overrun: str = "skip",
@@ -151,7 +151,7 @@ def run_loop(
         ``reset_controller`` is False.
     references : ndarray, shape (n, 2)
         Absolute (F_ref [N], x_ref [m]) at t_k = k Ts.
-    rig : Rig
+    rig : RigParams
         Operating point, ``[timing] Ts`` and the ``[safety]`` limits.
     clock : Clock, optional
         Deadline clock; default :class:`~pneutrack.rig.clock.MonotonicClock`.
@@ -275,7 +275,7 @@ def _cycles(
     backend: RigBackend,
     controller: StateSpaceController,
     refs: Array,
-    rig: Rig,
+    rig: RigParams,
     clock: Clock,
     perf: Callable[[], int],
     overrun: str,

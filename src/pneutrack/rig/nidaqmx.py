@@ -36,7 +36,7 @@ from typing import Any
 
 from pneutrack._types import JsonDict
 from pneutrack.errors import ParameterError, RigFault
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.rig.interface import RigBackend
 from pneutrack.sensors import Calibration
 
@@ -145,7 +145,7 @@ class NidaqmxBackend(RigBackend):
 
     Parameters
     ----------
-    rig : Rig
+    rig : RigParams
         Calibration of ``[sensors]``.
     config : NidaqmxConfig
         Channels and input voltage ranges.
@@ -155,7 +155,9 @@ class NidaqmxBackend(RigBackend):
 
     name = "nidaqmx"
 
-    def __init__(self, rig: Rig, config: NidaqmxConfig | None = None, module: Any = None) -> None:
+    def __init__(
+        self, rig: RigParams, config: NidaqmxConfig | None = None, module: Any = None
+    ) -> None:
         super().__init__(Calibration.from_rig(rig))
         self.config = config if config is not None else NidaqmxConfig()
         self._module = module

@@ -33,7 +33,7 @@ import zlib
 from dataclasses import dataclass
 from typing import Any
 
-from pneutrack.params import Rig, rig_to_toml
+from pneutrack.params import RigParams, rig_to_toml
 
 __all__ = [
     "VERSION",
@@ -157,7 +157,7 @@ def decode(data: bytes) -> Frame:
     return Frame(type_, flags, seq)
 
 
-def rig_signature(rig: Rig) -> int:
+def rig_signature(rig: RigParams) -> int:
     """CRC32 of the rig's ``[sensors]`` and ``[timing]`` tables: client and server must agree."""
     text = rig_to_toml(rig)
     keep = []

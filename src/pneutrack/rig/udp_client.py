@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack.errors import ParameterError, RigFault
-from pneutrack.params import Rig
+from pneutrack.params import RigParams
 from pneutrack.rig.interface import RigBackend
 from pneutrack.rig.protocol import (
     COMMAND,
@@ -89,7 +89,7 @@ class UdpBackend(RigBackend):
     Parameters
     ----------
     host, port : str, int
-    rig : Rig
+    rig : RigParams
         The client's rig file: its calibration must match the server's (checked by
         :func:`rig_signature` at configure).
     timeout : float
@@ -106,7 +106,7 @@ class UdpBackend(RigBackend):
         self,
         host: str,
         port: int,
-        rig: Rig,
+        rig: RigParams,
         *,
         timeout: float = 5e-4,
         max_missed: int = 10,
