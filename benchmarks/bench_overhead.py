@@ -13,6 +13,9 @@ Measures, for this checkout and, in the same run, for a baseline revision (defau
 3. ``python -m pneutrack reproduce`` warm (median of N) and on a fresh copy of the package
    (no ``__pycache__``: no bytecode and no numba cache, as after ``pip install``).
 
+The two versions alternate run by run, so a shared machine that changes speed during the
+benchmark (this one does, by up to 2x within minutes) weighs on both alike.
+
 Each version runs from its own copy of ``src/`` in a temporary directory (``PYTHONPATH``),
 so their caches do not mix. The machine is shared: medians, and ratios baseline / now.
 """
@@ -101,20 +104,38 @@ def clear_caches(src: Path) -> None:
         shutil.rmtree(d)
 
 
-def measure(src: Path, work: Path, repeats: int, with_reproduce: bool) -> dict[str, float]:
+def measure(
+    versions: dict[str, Path], work: Path, repeats: int, with_reproduce: bool
+) -> dict[str, dict[str, float]]:
+    """Every quantity for every version, the versions interleaved run by run (A B A B ...)
+    so that a machine that speeds up or slows down during the benchmark affects both."""
+    work.mkdir(parents=True, exist_ok=True)
     sim_args = ["simulate", "--scenario", "fig8a", "--controller", "proposed", "--plant", "rig"]
-    res: dict[str, float] = {}
+    res: dict[str, dict[str, float]] = {v: {} for v in versions}
+    samples: dict[str, dict[str, list[float]]] = {v: {} for v in versions}
+
+    def add(v: str, key: str, value: float) -> None:
+        samples[v].setdefault(key, []).append(value)
+
     if with_reproduce:
-        clear_caches(src)
-        res["reproduce_fresh"] = run(src, ["reproduce", "--out", str(work / "fresh")], work)
-        res["reproduce_warm"] = statistics.median(
-            run(src, ["reproduce", "--out", str(work / f"warm{i}")], work) for i in range(repeats)
-        )
-    run(src, [*sim_args, "--out", str(work / "sim-warmup")], work)
-    res["simulate"] = statistics.median(
-        run(src, [*sim_args, "--out", str(work / f"sim{i}")], work) for i in range(repeats)
-    )
-    res["setup_new_rig"], res["calibration_new_rig"] = setup_times(src)
+        for v, src in versions.items():
+            clear_caches(src)
+            add(v, "reproduce_fresh", run(src, ["reproduce", "--out", str(work / v / "f")], work))
+        for i in range(repeats):
+            for v, src in versions.items():
+                out = str(work / v / f"w{i}")
+                add(v, "reproduce_warm", run(src, ["reproduce", "--out", out], work))
+    for v, src in versions.items():
+        run(src, [*sim_args, "--out", str(work / v / "sim-warmup")], work)
+    for i in range(repeats):
+        for v, src in versions.items():
+            add(v, "simulate", run(src, [*sim_args, "--out", str(work / v / f"s{i}")], work))
+    for v, src in versions.items():
+        setup, calib = setup_times(src)
+        add(v, "setup_new_rig", setup)
+        add(v, "calibration_new_rig", calib)
+    for v in versions:
+        res[v] = {k: statistics.median(x) for k, x in samples[v].items()}
     return res
 
 
@@ -130,11 +151,7 @@ def main() -> None:
             f"baseline {a.baseline}": copy_src(a.baseline, t / "base"),
             "this checkout": copy_src(None, t / "head"),
         }
-        results = {}
-        for label, src in versions.items():
-            work = t / f"work-{label.split()[0]}"
-            work.mkdir()
-            results[label] = measure(src, work, a.repeats, not a.skip_reproduce)
+        results = measure(versions, t / "work", a.repeats, not a.skip_reproduce)
     base, head = results.values()
     print(f"{os.cpu_count()} cores; medians of {a.repeats} (set-up: median of 20 rigs)")
     print(f"{'quantity':<44s} {'baseline':>10s} {'now':>10s} {'ratio':>7s}  target")
