@@ -314,11 +314,16 @@ def test_closed_loop_random(rig: RigParams) -> None:
 @PROPERTY
 def test_p_controller_refused_exactly_when_unstable(rig: RigParams) -> None:
     """The P baseline is not stable for every valid rig (lower P10, P20 lower K_E and the
-    damping of the x loop): closed_loop_check must refuse exactly those. Both branches
-    run: 2 of the 20 derandomized rigs are unstable."""
+    damping of the x loop): closed_loop_check must refuse exactly those as not internally
+    stable. A stable one may still be refused, for its sampling (Ts too slow for it), but
+    never for internal stability. Both branches run: 2 of the 20 derandomized rigs are
+    unstable."""
     stable = bool(np.max(closed_loop(design(rig), "p").poles.real) < 0.0)
     if stable:
-        assert closed_loop_check(design(rig), "p").max_real_pole < 0.0
+        try:
+            assert closed_loop_check(design(rig), "p").max_real_pole < 0.0
+        except DesignError as exc:
+            assert "not internally stable" not in str(exc) and "sampled" in str(exc), exc
     else:
         with pytest.raises(DesignError, match="not internally stable"):
             closed_loop_check(design(rig), "p")
