@@ -157,8 +157,8 @@ def test_proposed_much_smaller_errors_sine_sine(
 
 def test_proposed_step_errors_not_smaller_finding(rig: RigParams, rig_plant: Plant) -> None:
     """Fig. 8 claims much smaller errors for steps. Not supported over whole runs: H_YR is
-    type 3 (NOTES trap 4) and overshoots 20 % / 58 % even linearly; on the rig the valves
-    saturate (trap 5) and the integrators wind up, 34 % / 90 %. Whole-run RMS is then
+    type 3 (Eq. 30) and overshoots 20 % / 58 % even linearly; on the rig the valves
+    saturate and the integrators wind up, 34 % / 90 %. Whole-run RMS is then
     *larger* than P's."""
     _, mp = run(rig_plant, rig, "p", "fig8a")
     _, mq = run(rig_plant, rig, "proposed", "fig8a")
@@ -222,7 +222,7 @@ def test_proposed_transient_invariant_with_step_width_on_paper_plant(
 def test_coulomb_friction_breaks_small_step_invariance_finding(
     rig: RigParams, paper_plant: Plant
 ) -> None:
-    """Finding: with the paper's own Coulomb term F_c sgn(v) (30 N assumed, NOTES trap 6) the
+    """Finding: with the paper's own Coulomb term F_c sgn(v) (30 N assumed: not in Table 1) the
     position transient of a 2 mm step is not that of a 1 mm step: friction is a constant
     force, relatively larger for smaller steps (normalized responses differ by > 50 %)."""
     _, x1, _ = _small_steps(paper_plant, rig, 40.0, 0.002)

@@ -255,7 +255,8 @@ def test_end_to_end_reproduce_pins_the_verdicts(tmp_path: Path) -> None:
     assert v["fig8-std-e_x"]["verdict"] == "disagrees"
     assert "limit cycle" in v["fig8-std-e_x"]["explanation"]
     assert v["proposed-transient-invariant"]["verdict"] == "disagrees"
-    assert "trap 5" in v["proposed-transient-invariant"]["explanation"]
+    why = v["proposed-transient-invariant"]["explanation"]
+    assert "limit" in why and "depends on the step's size" in why  # saturation, measured
     assert v["smaller-steps"]["verdict"] == "disagrees"
     assert "type 3" in v["smaller-steps"]["explanation"]
     assert all(m["status"] == "ok" for m in summary["runs"])

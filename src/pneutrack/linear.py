@@ -7,7 +7,7 @@ g = eta (A1 + A2) and N(s) = M s^2 + (eta k_p0 M + B) s + (eta k_p0 B + 2 K_E)::
     x = g (k_qb u_b - k_qa u_a) / (s N(s))
 
 The velocity terms cancel in dF/dt, so F is first order. x integrates velocity: H is not
-in RH-infinity (NOTES.md, trap 1).
+in RH-infinity: loops are judged on every pole of the interconnection.
 
 References
 ----------

@@ -115,7 +115,7 @@ class PaperParams(_Table):
         metadata=_doc(
             "N",
             "Coulomb friction of Eq. (5). ASSUMPTION: not in Table 1; 30 N is the low end of "
-            "the 25-50 N typical of two 40 mm cylinders' seals (NOTES.md, trap 6)",
+            "the 25-50 N typical of two 40 mm cylinders' seals (the paper gives no value)",
         ),
     )
     k_p0: float = field(
@@ -272,7 +272,7 @@ class FrictionParams(_Table):
     TABLE = "friction"
     F_s: float = field(
         default=50.0,
-        metadata=_doc("N", "breakaway (static) force. ASSUMPTION: 40-70 N typical, NOTES.md"),
+        metadata=_doc("N", "breakaway (static) force. ASSUMPTION: 40-70 N, typical of seals"),
     )
     v_s: float = field(
         default=0.01, metadata=_doc("m/s", "Stribeck velocity. ASSUMPTION: 5-25 mm/s typical")

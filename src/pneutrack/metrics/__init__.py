@@ -53,7 +53,7 @@ transient invariance
 
 References
 ----------
-Paper, Section 5 and Figs. 7-10; NOTES.md, "What the paper reports".
+Paper, Section 5 and Figs. 7-10 (the figures it reports for the proposed controller).
 """
 
 from __future__ import annotations

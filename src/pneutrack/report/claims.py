@@ -39,7 +39,7 @@ VIBRATION_COUNTS = 4, VIBRATION_HZ = 10
 
 References
 ----------
-Paper, Section 5, Figs. 7-10; NOTES.md, traps 4 and 5 and "What the paper reports".
+Paper, Section 5, Figs. 7-10; Eq. (30) (H_YR is type 3).
 """
 
 from __future__ import annotations
@@ -407,8 +407,8 @@ def _invariance(R: RunIndex) -> list[Claim]:
                 )
             expl = (
                 "Shape invariance holds for a linear loop. Here "
-                f"{saturation_text(runs, R.s.rig.u_max)}{asks} "
-                "(NOTES trap 5), so the response depends on the step's size and direction "
+                f"{saturation_text(runs, R.s.rig.u_max)}{asks}"
+                ", so the response depends on the step's size and direction "
                 "(A1 != A2, supply and exhaust flows differ), and friction adds a "
                 "direction-dependent force. See the small-step test in tests/test_claims.py: "
                 "on the paper plant, unsaturated, the normalized responses agree."

@@ -4,7 +4,8 @@
 Catalogue`; its :meth:`~RunIndex.get` returns only runs that went to their end, so a
 diverged run never feeds a number into a verdict or an explanation. The explanation
 functions assemble, from further metrics, why the simulation disagrees with a claim: the
-linear loop's overshoot and the unsaturated commands (NOTES traps 4 and 5), saturation,
+linear loop's overshoot (H_YR is type 3, Eq. 30) and the unsaturated commands (above the
+valves' +-u_max the integrators wind up), saturation,
 the steady-state limit cycle against friction, and the diagnostic runs.
 """
 
@@ -180,14 +181,14 @@ def transient_explanation(R: RunIndex, names: Sequence[str]) -> str:
     text = (
         f"H_YR is type 3 (Eq. 30): the step error has zero integral, so the linear loop with "
         f"H(s) overshoots by {lin.overshoot_F_pct:.0f} % (force) and "
-        f"{lin.overshoot_x_pct:.0f} % (position) by design (NOTES trap 4); observed "
+        f"{lin.overshoot_x_pct:.0f} % (position) by design; observed "
         f"{obs_F:.0f} % and {obs_x:.0f} %. "
     )
     if hF or hx:
         text += (
             f"Unsaturated, these steps would ask for {lin.u_a_per_N * hF:.1f} V on u_a and "
             f"{lin.u_b_per_m * hx:.1f} V on u_b; {saturation_text(runs, s.rig.u_max)}, "
-            f"and the controller's integrators wind up (NOTES trap 5). "
+            f"and the controller's integrators wind up. "
         )
     aw = R.diagnostic(names, anti_windup=True)
     if aw is not None and aw.ok:

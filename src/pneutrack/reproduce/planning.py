@@ -6,7 +6,7 @@ scenarios it adds (group ``interaction``) the two single-channel halves of
 (:func:`interaction_scenarios`) — and (group ``diagnostic``) two variants of
 :data:`DIAGNOSTIC_BASE` with the proposed controller that test the explanations the report
 gives: the rig with viscous friction only, and the controller with anti-windup (not the
-paper's controller; NOTES.md trap 5). Derived scenarios carry ``derived_from``, which is
+paper's controller). Derived scenarios carry ``derived_from``, which is
 how the summary and the claims find them again.
 """
 
