@@ -58,6 +58,7 @@ from pneutrack.lti import (
     TF,
     balance,
     blockdiag,
+    discretize,
     miso,
     padd,
     pbh_minimal,
@@ -78,6 +79,7 @@ __all__ = [
     "design",
     "realize",
     "assemble",
+    "discrete_realization",
     "realization_report",
     "continuous_controller",
     "check_name",
@@ -350,6 +352,17 @@ def assemble(d: Design, name: str, with_d: bool = False) -> SS:
     D[:, cols_a] += np.outer(da, ga.D[0])
     D[:, cols_b] += np.outer(db, gb.D[0])
     return balance(SS(A, B, C, D), _input_scale(d, m))
+
+
+@functools.lru_cache(maxsize=256)
+def discrete_realization(d: Design, name: str, method: str) -> SS:
+    """:func:`assemble`'s realization of ``name`` sampled at the rig's Ts by ``method``.
+
+    Cached per (design, name, method): the one sampled controller that both the sampled
+    closed loop (:func:`pneutrack.loops.sampled_closed_loop`) and the controller that runs
+    (:func:`pneutrack.discrete.build_controller`) are built from. Do not modify its arrays.
+    """
+    return discretize(assemble(d, name), d.rig.timing.Ts, method)
 
 
 def _input_scale(d: Design, m: int) -> Array:

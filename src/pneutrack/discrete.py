@@ -25,17 +25,15 @@ K. J. Astrom and B. Wittenmark, *Computer-Controlled Systems*, 3rd ed., Sec. 9.4
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
 from pneutrack._types import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, METHODS, Array
-from pneutrack.design import Design, assemble, check_name, design, realize
+from pneutrack.design import check_name, design, discrete_realization, realize
 from pneutrack.errors import DesignError
 from pneutrack.loops import closed_loop_check
-from pneutrack.lti import SS, discretize
 from pneutrack.params import RigParams
 
 __all__ = [
@@ -335,12 +333,6 @@ class StateSpaceController:
 # ----------------------------------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=256)
-def _sampled(d: Design, name: str, method: str) -> SS:
-    """The realization of ``name`` sampled at the rig's Ts (cached per design)."""
-    return discretize(assemble(d, name), d.rig.timing.Ts, method)
-
-
 def build_controller(
     rig: RigParams,
     name: str,
@@ -383,7 +375,7 @@ def build_controller(
     d = design(rig)
     if check:
         closed_loop_check(d, name, method=method)
-    Gd = _sampled(d, name, method)
+    Gd = discrete_realization(d, name, method)
     return StateSpaceController(
         name=name,
         A=Gd.A,

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack._types import JsonDict
+from pneutrack.lti import SS
 from pneutrack.params import PaperParams, RigParams
 from pneutrack.plant import NX, PAPER, Plant
 
@@ -175,12 +176,7 @@ class LinearModel:
 
     def eval(self, s: CArray) -> CArray:
         """Frequency response C (sI - A)^-1 B at ``s`` (k,), shape (k, 2, 2)."""
-        n = self.A.shape[0]
-        out = np.empty((len(s), 2, 2), dtype=complex)
-        eye = np.eye(n)
-        for k, sk in enumerate(s):
-            out[k] = self.C @ np.linalg.solve(sk * eye - self.A, self.B)
-        return out
+        return SS(self.A, self.B, self.C, np.zeros((2, 2))).eval(s)
 
     def poles(self) -> CArray:
         """Eigenvalues of A [rad/s]."""

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pneutrack._types import METHODS, Array, CArray
-from pneutrack.design import Design, assemble, check_name, realize
+from pneutrack.design import Design, assemble, check_name, discrete_realization, realize
 from pneutrack.errors import DesignError
 from pneutrack.linear import H_eval, plant_ss
 from pneutrack.lti import SS, FrequencyResponse, LinearSummary, discretize, step_response
@@ -157,7 +157,7 @@ def sampled_closed_loop(
     nd = d.rig.timing.delay_samples if delay_samples is None else int(delay_samples)
     Ap, Bp, Cp = plant_ss(d.rig.paper)
     P = discretize(SS(Ap, Bp, Cp, np.zeros((2, 2))), Ts, "zoh")
-    G = discretize(assemble(d, name), Ts, method)
+    G = discrete_realization(d, name, method)
     np_, nc = P.n, G.n
     Dr, Dy = G.D[:, 0:2], G.D[:, 2:4]
     Br, By = G.B[:, 0:2], G.B[:, 2:4]

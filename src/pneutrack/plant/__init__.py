@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from pneutrack._types import PLANTS as PLANT_NAMES
 from pneutrack.errors import ParameterError
 from pneutrack.params import RigParams
 from pneutrack.plant.calibration import (
@@ -77,7 +78,7 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-PLANTS = {"paper": PAPER, "rig": RIG}
+PLANTS = dict(zip(PLANT_NAMES, (PAPER, RIG), strict=True))  # names from pneutrack._types
 
 
 @dataclass(frozen=True)
