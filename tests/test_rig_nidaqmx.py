@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 import types
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from pneutrack.discrete import build_controller
-from pneutrack.errors import ParameterError
+from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import RigParams
 from pneutrack.rig import FakeClock, LifecycleState, run_loop
 from pneutrack.rig.nidaqmx import NidaqmxBackend, NidaqmxConfig, load_nidaqmx_config
@@ -56,15 +57,70 @@ class FakeTask:
         return list(self.module.volts(self.module.n_reads - 1))
 
     def write(self, data: list[float]) -> None:
+        wd = self.module.watchdog
+        if wd is not None and wd.expired:
+            # What the device does: writes refused, outputs held at the expiration states.
+            raise RuntimeError("DaqError -200835: watchdog timer expired")
         self.writes.append(list(data))
 
 
-def fake_nidaqmx(volts: Any = None) -> types.SimpleNamespace:
-    mod = types.SimpleNamespace(tasks=[], n_reads=0)
+class FakeWatchdog:
+    """The device's watchdog timer: expires ``timeout`` s (monotonic) after the last reset.
+
+    Models the documented behaviour of ``nidaqmx.system.WatchdogTask``: configured with
+    AO expiration states, started, reset by ``reset_timer``; once expired the device holds
+    the expiration states and refuses writes (:meth:`FakeTask.write`).
+    """
+
+    def __init__(self, module: types.SimpleNamespace, device: str, timeout: float) -> None:
+        if device not in module.watchdog_devices:
+            raise RuntimeError(f"DaqError -200220: device {device!r} has no watchdog timer")
+        self.device, self.timeout = device, timeout
+        self.states: list[Any] = []
+        self.started = self.closed = False
+        self.resets = 0
+        self.forced = False
+        self._last = 0.0
+        self.log: list[str] = []
+        module.watchdog = self
+
+    def cfg_watchdog_ao_expir_states(self, states: list[Any]) -> None:
+        self.states = list(states)
+        self.log.append("cfg")
+
+    def start(self) -> None:
+        self.started, self._last = True, time.monotonic()
+        self.log.append("start")
+
+    def stop(self) -> None:
+        self.started = False
+        self.log.append("stop")
+
+    def close(self) -> None:
+        self.closed = True
+        self.log.append("close")
+
+    def reset_timer(self) -> None:
+        self._last = time.monotonic()
+        self.resets += 1
+
+    @property
+    def expired(self) -> bool:
+        return self.started and (self.forced or time.monotonic() - self._last > self.timeout)
+
+
+def fake_nidaqmx(volts: Any = None, watchdog_devices: tuple[str, ...] = ("Dev1",)) -> Any:
+    mod = types.SimpleNamespace(tasks=[], n_reads=0, watchdog=None)
+    mod.watchdog_devices = watchdog_devices
     mod.volts = volts or (lambda k: (0.0, 4.7666666))  # F = 0 N, x = 0.143 m
     mod.Task = lambda: FakeTask(mod)
     mod.constants = types.SimpleNamespace(
-        TerminalConfiguration=types.SimpleNamespace(RSE="RSE", DIFF="DIFF")
+        TerminalConfiguration=types.SimpleNamespace(RSE="RSE", DIFF="DIFF"),
+        WatchdogAOExpirState=types.SimpleNamespace(VOLTAGE="VOLTAGE"),
+    )
+    mod.system = types.SimpleNamespace(
+        WatchdogTask=lambda device, timeout=10: FakeWatchdog(mod, device, timeout),
+        watchdog=types.SimpleNamespace(AOExpirationState=lambda **kw: dict(kw)),
     )
     return mod
 
@@ -159,3 +215,96 @@ def test_config_file(tmp_path: Path) -> None:
         NidaqmxConfig(ai_terminal="SINGLE")
     with pytest.raises(ParameterError, match="must differ"):
         NidaqmxConfig(force_v_min=1.0, force_v_max=1.0)
+
+
+def test_hardware_watchdog_armed_with_centre_reset_every_write_and_stopped_after_safe_state() -> (
+    None
+):
+    rig = RigParams()
+    mod = fake_nidaqmx()
+    be = NidaqmxBackend(rig, module=mod)
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (50, 1))
+    res = run_loop(be, build_controller(rig, "p"), refs, rig=rig, clock=FakeClock())
+    assert res.status == "completed"
+    wd = mod.watchdog
+    centre_v = be.calibration.da_volts(be.calibration.centre_counts)
+    assert wd.device == "Dev1" and wd.timeout == 0.1
+    assert wd.states == [
+        {"physical_channel": ch, "expiration_state": centre_v, "output_type": "VOLTAGE"}
+        for ch in ("Dev1/ao0", "Dev1/ao1")
+    ]
+    assert wd.log == ["cfg", "start", "stop", "close"]
+    # One reset after each of the 50 loop writes, plus the one at activation.
+    assert wd.resets == 51 and be.counters()["watchdog_resets"] == 50
+    # Stopped only after the deactivating safe state was written.
+    ao = mod.tasks[1]
+    assert ao.writes[-1] == [centre_v, centre_v]
+    events = [e["event"] for e in be.events]
+    assert events.index("hardware_watchdog_configured") < events.index("activated")
+
+
+def test_a_stalled_process_is_centred_by_the_device_and_the_run_says_so() -> None:
+    """The loop stops writing for longer than the timeout (what kill -9 or a hang does to
+    the device): the device holds centre, the next write fails, the run ends as a rig fault
+    naming the watchdog, and the safe state counts as confirmed by the device."""
+    rig = RigParams()
+    mod = fake_nidaqmx()
+    cfg = NidaqmxConfig(watchdog_timeout=0.02)
+    be = NidaqmxBackend(rig, cfg, module=mod)
+    refs = np.tile([rig.paper.F0, rig.paper.x0 + 0.01], (200, 1))
+
+    def stall(k: int) -> None:
+        if k == 30:
+            time.sleep(0.05)
+
+    res = run_loop(
+        be, build_controller(rig, "p"), refs, rig=rig, clock=FakeClock(), on_sample=stall
+    )
+    assert res.status.startswith("rig fault: nidaqmx: hardware watchdog expired")
+    assert res.data.shape[0] == 31
+    assert be.counters()["watchdog_expired"] == 1
+    events = [e["event"] for e in be.events]
+    assert "hardware_watchdog_expired" in events and "safe_state_failed" not in events
+    c = be.calibration.centre_counts
+    assert be.command_counts == (c, c)
+
+
+def test_a_device_without_a_watchdog_fails_at_configure_with_one_line_and_an_opt_out() -> None:
+    rig = RigParams()
+    mod = fake_nidaqmx(watchdog_devices=())
+    be = NidaqmxBackend(rig, module=mod)
+    with pytest.raises(RigFault, match=r"hardware watchdog on 'Dev1' could not be configured") as e:
+        be.configure()
+    assert "watchdog = false" in str(e.value) and "\n" not in str(e.value)
+    assert all(t.closed for t in mod.tasks)  # the AI and AO tasks were released
+    # Opted out: no watchdog task, no watchdog counters.
+    be = NidaqmxBackend(rig, NidaqmxConfig(watchdog=False), module=mod)
+    with be:
+        pass
+    assert mod.watchdog is None and "watchdog_resets" not in be.counters()
+    # CompactDAQ: the chassis owns the timer, named explicitly.
+    mod = fake_nidaqmx(watchdog_devices=("cDAQ1",))
+    cfg = NidaqmxConfig(ao_valve_a="cDAQ1Mod2/ao0", ao_valve_b="cDAQ1Mod2/ao1",
+                        watchdog_device="cDAQ1")  # fmt: skip
+    with NidaqmxBackend(rig, cfg, module=mod):
+        assert mod.watchdog.device == "cDAQ1" and mod.watchdog.started
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"watchdog": 1}, r"watchdog = 1: must be true or false"),
+        ({"watchdog_timeout": 0.0}, r"watchdog_timeout = 0.0: must be in \[0.002, 1\] s"),
+        ({"watchdog_timeout": 5.0}, r"watchdog_timeout = 5.0: must be in"),
+        ({"read_timeout": 1e9}, r"read_timeout = 1000000000.0: must be in \(0, 1\] s"),
+    ],
+)
+def test_watchdog_options_are_bounded(kw: dict[str, Any], match: str) -> None:
+    with pytest.raises(ParameterError, match=match):
+        NidaqmxConfig(**kw)
+
+
+def test_watchdog_timeout_covers_five_sampling_periods() -> None:
+    rig = RigParams().with_overrides(timing={"Ts": 0.01})
+    with pytest.raises(ParameterError, match=r"at least 5 sampling periods \(\[timing\] Ts = 0.01"):
+        NidaqmxBackend(rig, NidaqmxConfig(watchdog_timeout=0.02), module=fake_nidaqmx())

@@ -230,11 +230,13 @@ def run_loop(
     log_failure: dict[str, Any] | None = None
     progress = _Progress()
     gc_was_enabled = gc.isenabled()
+    # Collect before the valves go live: a full collection can take tens of ms, which
+    # between activate and the first write would eat into a hardware watchdog's timeout.
+    gc.collect()
     try:
         if own:
             backend.__enter__()
         try:
-            gc.collect()
             gc.disable()
             delay_ns = round((Ts if start_delay is None else start_delay) * 1e9)
             with stop_on_signals(stop) as flag:

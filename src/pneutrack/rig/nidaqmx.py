@@ -21,6 +21,20 @@ Inputs beyond the configured voltage range clip to count 0 or full scale (the
 ``sensor_range`` interlock then trips); a NaN from the driver stays NaN (``sensor_nan``).
 Set ``[sensors] F_bits``/``x_bits`` to the device's A/D resolution to keep all of it.
 
+**Hardware watchdog** (``[nidaqmx] watchdog = true``, the default): the device's own
+watchdog timer (``nidaqmx.system.WatchdogTask`` on ``watchdog_device``, by default the
+device of ``ao_valve_a``) is armed with both valve outputs' expiration states at the
+centre voltage, started after the safe state of :meth:`activate`, and reset after every
+successful write. If the process stops writing for longer than ``watchdog_timeout``
+(``kill -9``, a crash, a hung driver call, a stalled machine), the *device* drives both
+valves to centre; this is the only protection against a dead process on a DAQ without a
+bridge in between. The device then refuses writes until the expiration is cleared, so a
+process that was only stalled ends its run with the fault "hardware watchdog expired"; its
+safe state counts as confirmed because the device reports it holds the expiration states.
+A device without AO expiration states fails at configure with a one-line error; set
+``watchdog = false`` to run without it (then a killed process leaves the valves where
+they were; say so in the lab's procedure).
+
 The channel mapping lives in its own small TOML file (``pneutrack run --backend nidaqmx
 --nidaqmx-config FILE``), table ``[nidaqmx]``, keys and defaults in :class:`NidaqmxConfig`.
 """
@@ -43,6 +57,10 @@ from pneutrack.sensors import Calibration
 __all__ = ["NidaqmxConfig", "NidaqmxBackend", "load_nidaqmx_config"]
 
 _TERMINALS = ("DEFAULT", "RSE", "NRSE", "DIFF", "PSEUDO_DIFF")
+#: Bounds of ``[nidaqmx] watchdog_timeout`` [s].
+WATCHDOG_TIMEOUT_MIN, WATCHDOG_TIMEOUT_MAX = 0.002, 1.0
+#: The watchdog timeout must cover at least this many sampling periods.
+WATCHDOG_MIN_PERIODS = 5
 
 
 @dataclass(frozen=True)
@@ -63,6 +81,14 @@ class NidaqmxConfig:
         Input terminal configuration: DEFAULT (the device's), RSE, NRSE, DIFF, PSEUDO_DIFF.
     read_timeout : float
         Timeout of one on-demand read [s].
+    watchdog : bool
+        Arm the device's hardware watchdog (module docstring).
+    watchdog_device : str
+        Device that owns the watchdog timer; ``"auto"``: the device part of ``ao_valve_a``
+        (``"Dev1"`` of ``"Dev1/ao0"``). On CompactDAQ it is the chassis (``"cDAQ1"``).
+    watchdog_timeout : float
+        Time without a write after which the device centres the valves [s], in
+        [0.002, 1]; at least 5 sampling periods of the rig file.
     """
 
     ai_force: str = "Dev1/ai0"
@@ -75,11 +101,17 @@ class NidaqmxConfig:
     position_v_max: float = 10.0
     ai_terminal: str = "DEFAULT"
     read_timeout: float = 0.01
+    watchdog: bool = True
+    watchdog_device: str = "auto"
+    watchdog_timeout: float = 0.1
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.type == "str":
+            if f.type == "bool":
+                if not isinstance(v, bool):
+                    raise ParameterError(f"[nidaqmx] {f.name} = {v!r}: must be true or false")
+            elif f.type == "str":
                 if not isinstance(v, str) or not v:
                     raise ParameterError(f"[nidaqmx] {f.name} = {v!r}: must be a non-empty string")
             else:
@@ -95,8 +127,22 @@ class NidaqmxConfig:
             raise ParameterError(
                 f"[nidaqmx] ai_terminal = {self.ai_terminal!r}: allowed {', '.join(_TERMINALS)}"
             )
-        if not self.read_timeout > 0:
-            raise ParameterError(f"[nidaqmx] read_timeout = {self.read_timeout!r}: must be > 0 s")
+        if not 0 < self.read_timeout <= 1.0:
+            raise ParameterError(
+                f"[nidaqmx] read_timeout = {self.read_timeout!r}: must be in (0, 1] s"
+            )
+        if not WATCHDOG_TIMEOUT_MIN <= self.watchdog_timeout <= WATCHDOG_TIMEOUT_MAX:
+            raise ParameterError(
+                f"[nidaqmx] watchdog_timeout = {self.watchdog_timeout!r}: must be in "
+                f"[{WATCHDOG_TIMEOUT_MIN:g}, {WATCHDOG_TIMEOUT_MAX:g}] s"
+            )
+
+    @property
+    def watchdog_device_name(self) -> str:
+        """The device that owns the watchdog timer (``"auto"`` resolved)."""
+        if self.watchdog_device != "auto":
+            return self.watchdog_device
+        return self.ao_valve_a.split("/", 1)[0]
 
 
 def load_nidaqmx_config(path: str | Path | None) -> NidaqmxConfig:
@@ -168,6 +214,15 @@ class NidaqmxBackend(RigBackend):
         self._f_scale = cal.F_top / (c.force_v_max - c.force_v_min)
         self._x_scale = cal.x_top / (c.position_v_max - c.position_v_min)
         self.non_finite_readings = 0
+        self.wd_task: Any = None
+        self.watchdog_resets = 0
+        self.watchdog_expired = False
+        Ts = rig.timing.Ts
+        if c.watchdog and c.watchdog_timeout < WATCHDOG_MIN_PERIODS * Ts:
+            raise ParameterError(
+                f"[nidaqmx] watchdog_timeout = {c.watchdog_timeout:g}: must be at least "
+                f"{WATCHDOG_MIN_PERIODS} sampling periods ([timing] Ts = {Ts:g} s)"
+            )
 
     def _on_configure(self) -> None:
         nd = self._module if self._module is not None else _import_nidaqmx()
@@ -193,17 +248,57 @@ class NidaqmxBackend(RigBackend):
         except Exception:
             self._on_close()
             raise
+        if c.watchdog:
+            self._configure_watchdog(nd)
+
+    def _configure_watchdog(self, nd: Any) -> None:
+        """Create the device's watchdog task with both valves' expiration states at centre."""
+        c, cal = self.config, self.calibration
+        dev = c.watchdog_device_name
+        centre_v = cal.da_volts(cal.centre_counts)
+        try:
+            wd = nd.system.WatchdogTask(dev, timeout=c.watchdog_timeout)
+            self.wd_task = wd
+            states = [
+                nd.system.watchdog.AOExpirationState(
+                    physical_channel=chan,
+                    expiration_state=centre_v,
+                    output_type=nd.constants.WatchdogAOExpirState.VOLTAGE,
+                )
+                for chan in (c.ao_valve_a, c.ao_valve_b)
+            ]
+            wd.cfg_watchdog_ao_expir_states(states)
+        except Exception as exc:
+            self._on_close()
+            raise RigFault(
+                f"nidaqmx: the hardware watchdog on {dev!r} could not be configured ({exc}); "
+                "set [nidaqmx] watchdog_device to the device or chassis that owns the timer, "
+                "or watchdog = false to run without it (a killed process then leaves the "
+                "valves where they were)"
+            ) from exc
+        self._event(
+            "hardware_watchdog_configured",
+            device=dev, timeout_s=c.watchdog_timeout, expiration_volts=centre_v,
+        )  # fmt: skip
 
     def _on_activate(self) -> None:
         self.ai_task.start()
         self.ao_task.start()
+        if self.wd_task is not None:
+            self.watchdog_expired = False
+            self.wd_task.start()
+            self.wd_task.reset_timer()
 
     def _on_deactivate(self) -> None:
-        self.ai_task.stop()
-        self.ao_task.stop()
+        try:
+            if self.wd_task is not None:
+                self.wd_task.stop()
+        finally:
+            self.ai_task.stop()
+            self.ao_task.stop()
 
     def _on_close(self) -> None:
-        for name in ("ao_task", "ai_task"):
+        for name in ("wd_task", "ao_task", "ai_task"):
             task = getattr(self, name)
             if task is not None:
                 try:
@@ -221,22 +316,57 @@ class NidaqmxBackend(RigBackend):
     def _read_counts(self, k: int) -> tuple[float, float]:
         data = self.ai_task.read(timeout=self.config.read_timeout)
         if len(data) != 2:
-            raise RigFault(f"nidaqmx: read returned {len(data)} values, expected 2 (F, x)")
+            raise RigFault(f"read returned {len(data)} values, expected 2 (F, x)")
         c, cal = self.config, self.calibration
         return (
             self._counts(float(data[0]), c.force_v_min, self._f_scale, cal.F_top),
             self._counts(float(data[1]), c.position_v_min, self._x_scale, cal.x_top),
         )
 
+    def _expired(self) -> bool:
+        """True if the device reports its watchdog expired (outputs at centre)."""
+        if self.wd_task is None:
+            return False
+        try:
+            expired = bool(self.wd_task.expired)
+        except Exception:  # noqa: BLE001 - the device cannot confirm anything then
+            return False
+        if expired and not self.watchdog_expired:
+            self.watchdog_expired = True
+            self._event("hardware_watchdog_expired", timeout_s=self.config.watchdog_timeout)
+        return expired
+
     def _write_counts(self, ca: int, cb: int) -> None:
         cal = self.calibration
-        self.ao_task.write([cal.da_volts(ca), cal.da_volts(cb)])
+        try:
+            self.ao_task.write([cal.da_volts(ca), cal.da_volts(cb)])
+        except Exception as exc:
+            if self._expired():
+                raise RigFault(
+                    "hardware watchdog expired (no write for more than "
+                    f"{self.config.watchdog_timeout:g} s); the device holds the valves centred"
+                ) from exc
+            raise
+        if self.wd_task is not None:
+            self.wd_task.reset_timer()
+            self.watchdog_resets += 1
 
     def _write_safe(self, c: int) -> None:
         if self.ao_task is None:
             raise RigFault("nidaqmx: no output task")
         v = self.calibration.da_volts(c)
-        self.ao_task.write([v, v])
+        try:
+            self.ao_task.write([v, v])
+        except Exception:
+            # An expired watchdog refuses writes but holds the expiration states, which
+            # are the centre voltage: the safe state is confirmed by the device itself.
+            if self._expired():
+                return
+            raise
 
     def counters(self) -> dict[str, int]:
-        return {"non_finite_readings": self.non_finite_readings}
+        out = {"non_finite_readings": self.non_finite_readings}
+        if self.config.watchdog:
+            out["watchdog_resets"] = self.watchdog_resets
+            out["watchdog_expired"] = int(self.watchdog_expired)
+        return out
