@@ -17,6 +17,7 @@ from pneutrack.discrete import (
     StateSpaceController,
     _controller_step_generic,
     anti_windup_gain,
+    feedback_subspace,
     build_controller,
     controller_step,
 )
@@ -270,3 +271,51 @@ def test_changing_u_max_reaches_the_kernel() -> None:
     c = build_controller(RIG, "p")
     c.u_max = 1.0
     np.testing.assert_array_equal(c.step(np.array([0.0, 0.05, 0.0, 0.0])), [0.0, 1.0])
+
+
+# ----------------------------------------------------------------------------------------
+# Anti-windup acts on the feedback states only
+# ----------------------------------------------------------------------------------------
+
+
+def test_anti_windup_gain_lies_in_the_feedback_subspace_and_keeps_the_prefilter_modes() -> None:
+    """L = V L_f: no component outside the states reached from (F, x); the eigenvalues of
+    A - L C are those of the prefilter (untouched) and the stabilized feedback part."""
+    for method in ("tustin", "zoh"):
+        c = build_controller(RIG, "proposed", method=method, anti_windup=True)
+        V = feedback_subspace(c.A, c.B[:, 2:4])
+        assert V.shape == (11, 7)  # 11 states, of which K's 2 + 2 only the references reach
+        np.testing.assert_allclose(V.T @ V, np.eye(7), atol=1e-12)
+        # A-invariant: A V stays in span V.
+        AV = c.A @ V
+        np.testing.assert_allclose(AV - V @ (V.T @ AV), 0.0, atol=1e-12)
+        np.testing.assert_allclose(c.L - V @ (V.T @ c.L), 0.0, atol=1e-14)
+        W = np.linalg.svd(np.eye(11) - V @ V.T)[0][:, :4]  # the orthogonal complement
+        pre = np.sort_complex(np.linalg.eigvals(W.T @ c.A @ W))
+        closed = np.linalg.eigvals(c.A - c.L @ c.C)
+        # K's poles are double on each channel (a defective eigenvalue of multiplicity 4):
+        # round-off moves such eigenvalues by about sqrt(eps), hence 1e-7, not 1e-12.
+        for lam in pre:
+            assert np.min(np.abs(closed - lam)) < 1e-7
+        # The prefilter is K of Eq. (25) on both channels: stable, not moved by L.
+        assert np.max(np.abs(pre)) < 1.0
+    nonint = build_controller(RIG, "noninteracting", anti_windup=True)
+    assert feedback_subspace(nonint.A, nonint.B[:, 2:4]).shape[1] == nonint.order
+
+
+def test_saturation_does_not_distort_the_reference_path() -> None:
+    """Under saturation the prefilter's states (the reference path K r) follow exactly the
+    trajectory they follow without anti-windup; only the feedback states differ."""
+    plain = build_controller(RIG, "proposed")
+    aw = build_controller(RIG, "proposed", anti_windup=True)
+    V = feedback_subspace(aw.A, aw.B[:, 2:4])
+    P_ref = np.eye(aw.order) - V @ V.T  # projector onto the prefilter directions
+    w = np.array([500.0, 0.05, 0.0, 0.0])  # Fig. 8 steps against a rig that does not move
+    sat = 0
+    for _ in range(400):
+        u1 = plain.step(w).copy()
+        u2 = aw.step(w)
+        sat += int(np.any(np.abs(u2) >= aw.u_max))
+        np.testing.assert_allclose(P_ref @ aw.state, P_ref @ plain.state, rtol=1e-12, atol=1e-12)
+    assert sat == 400 and not np.allclose(aw.state, plain.state)
+    assert np.all(np.abs(u1) == plain.u_max)

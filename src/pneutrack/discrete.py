@@ -12,10 +12,25 @@ keeps numba's dispatch cost low) and by the simulator's compiled loop, so what
 the simulator verifies is exactly what the real-time loop runs.
 
 Anti-windup (optional) is the observer form of Astrom and Rundqwist: the saturated
-command is fed back into the controller state through a gain L that makes ``A - L C``
-stable, so no controller mode (the integrators included) can wind up while the valves are
-saturated; without saturation the controller is unchanged. L is the steady-state Kalman
-gain of ``(A, C)`` with unit weights, which exists for any detectable realization.
+command is fed back into the controller state through a gain L, so no feedback mode (the
+integrators included) can wind up while the valves are saturated; without saturation the
+controller is unchanged (the kernel adds ``L (sat(u) - u) = L 0``, bit-identical).
+
+L acts on the **feedback states only**: the states reachable from the measurement inputs
+``(F, x)`` (the disturbance observer's (I - J)^-1 and the Cn stage), never the prefilter
+K's, which only the references reach. With ``V`` an orthonormal basis of the
+controllable subspace of ``(A, B_y)`` (A-invariant, ``A V = V A_f``) and ``W`` of its
+orthogonal complement, ``L = V L_f`` gives, in the basis ``[V W]``::
+
+    A - L C  ~  [[A_f - L_f C V,   *    ],
+                 [      0,       W' A W ]]
+
+so the eigenvalues of ``A - L C`` are those of ``A_f - L_f C_f`` (``C_f = C V``), made
+stable by ``L_f`` = the steady-state Kalman gain of ``(A_f, C_f)`` with unit weights, and
+those of the prefilter, which stay exactly as designed: saturation never changes the
+reference path K r, only how the feedback states follow the command that was applied.
+For a controller without a prefilter ('noninteracting') V spans every state and L is the
+Kalman gain of ``(A, C)``.
 
 References
 ----------
@@ -40,6 +55,7 @@ __all__ = [
     "StateSpaceController",
     "controller_step",
     "anti_windup_gain",
+    "feedback_subspace",
     "build_controller",
     "export_design",
 ]
@@ -160,26 +176,73 @@ def _step_packed(S: Array, mem: Array, w: Array) -> None:  # pragma: no cover - 
     controller_step(S, n, mem[0], mem[3 : 3 + n], w, mem[1:3], mem[3 + n :])
 
 
-def anti_windup_gain(A: Array, C: Array) -> Array:
-    """Observer gain L (n, 2) with ``A - L C`` Schur stable (steady-state Kalman gain).
+def feedback_subspace(A: Array, B_y: Array, rtol: float = 1e-10) -> Array:
+    """Orthonormal basis (n, r) of the controllable subspace of ``(A, B_y)``.
 
-    Raises
-    ------
-    DesignError
-        ``(A, C)`` is not detectable, so no such gain exists.
+    Block Krylov iteration with re-orthogonalization: each new block ``A V_k`` is
+    orthogonalized against the basis so far (twice, for round-off) and its directions
+    with a norm below ``rtol`` of the largest kept; the iteration stops when no new
+    direction appears. The subspace is A-invariant by construction.
     """
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros((0, 0))
+    scale = max(float(np.max(np.abs(B_y))), 1e-300)
+    basis = np.zeros((n, 0))
+    block = B_y / scale
+    for _ in range(n):
+        for _ in range(2):
+            block = block - basis @ (basis.T @ block)
+        if block.size == 0:
+            break
+        U, sv, _ = np.linalg.svd(block, full_matrices=False)
+        keep = sv > rtol * max(1.0, float(sv[0]) if sv.size else 0.0)
+        if not np.any(keep):
+            break
+        new = U[:, keep]
+        basis = np.hstack([basis, new])
+        if basis.shape[1] >= n:
+            break
+        block = A @ new
+    return basis[:, :n]
+
+
+def _kalman_gain(A: Array, C: Array) -> Array:
     from scipy.linalg import solve_discrete_are
 
     n = A.shape[0]
-    if n == 0:
-        return np.zeros((0, C.shape[0]))
     try:
         P = solve_discrete_are(A.T, C.T, np.eye(n), np.eye(C.shape[0]))
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise DesignError(
             f"anti-windup gain: (A, C) of the controller is not detectable ({exc})"
         ) from None
-    L = A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + np.eye(C.shape[0]))
+    return np.asarray(A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + np.eye(C.shape[0])))
+
+
+def anti_windup_gain(A: Array, C: Array, B_y: Array | None = None) -> Array:
+    """Observer gain L (n, 2) with ``A - L C`` Schur stable, on the feedback states only.
+
+    ``B_y`` (n, k) are the columns of B for the measured inputs; L then lies in the
+    controllable subspace of ``(A, B_y)`` (module docstring). ``None``: every state (the
+    steady-state Kalman gain of ``(A, C)``).
+
+    Raises
+    ------
+    DesignError
+        The feedback part is not detectable, or the states outside it (the prefilter)
+        are not stable, so no such gain exists.
+    """
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros((0, C.shape[0]))
+    if B_y is None:
+        L = _kalman_gain(A, C)
+    else:
+        V = feedback_subspace(A, B_y)
+        if V.shape[1] == 0:
+            raise DesignError("anti-windup gain: no controller state is reached from (F, x)")
+        L = V @ _kalman_gain(V.T @ A @ V, C @ V)
     rho = max(abs(np.linalg.eigvals(A - L @ C)))
     if not rho < 1.0:
         raise DesignError(f"anti-windup gain leaves A - L C with spectral radius {rho:.6g} >= 1")
@@ -240,7 +303,9 @@ class StateSpaceController:
         if not self.u_max > 0:
             raise DesignError(f"controller {self.name!r}: u_max = {self.u_max!r} must be > 0 V")
         self.A, self.B, self.C, self.D = A, B, C, D
-        self.L = anti_windup_gain(A, C) if (self.anti_windup and n) else np.zeros((n, 2))
+        self.L = (
+            anti_windup_gain(A, C, B[:, 2:4]) if (self.anti_windup and n) else np.zeros((n, 2))
+        )
         S = np.zeros((n + 2, n + 4 + 2))
         S[:n, :n] = A
         S[:n, n : n + 4] = B
