@@ -17,9 +17,9 @@ from pneutrack.discrete import (
     StateSpaceController,
     _controller_step_generic,
     anti_windup_gain,
-    feedback_subspace,
     build_controller,
     controller_step,
+    feedback_subspace,
 )
 from pneutrack.errors import DesignError
 from pneutrack.linear import plant_ss

@@ -303,9 +303,7 @@ class StateSpaceController:
         if not self.u_max > 0:
             raise DesignError(f"controller {self.name!r}: u_max = {self.u_max!r} must be > 0 V")
         self.A, self.B, self.C, self.D = A, B, C, D
-        self.L = (
-            anti_windup_gain(A, C, B[:, 2:4]) if (self.anti_windup and n) else np.zeros((n, 2))
-        )
+        self.L = anti_windup_gain(A, C, B[:, 2:4]) if (self.anti_windup and n) else np.zeros((n, 2))
         S = np.zeros((n + 2, n + 4 + 2))
         S[:n, :n] = A
         S[:n, n : n + 4] = B
