@@ -32,6 +32,25 @@ reference path K r, only how the feedback states follow the command that was app
 For a controller without a prefilter ('noninteracting') V spans every state and L is the
 Kalman gain of ``(A, C)``.
 
+Reference shaping (optional, ``shaping``) conditions the two references before the
+controller sees them, so that a step no longer asks the valves for tens of volts. Each
+reference r (deviation) passes through unchanged while it moves at most ``rate`` per
+second; the part of an increment beyond that, the *excess* ``e_k = dr_k - clip(dr_k,
++-rate Ts)``, is absorbed and released smoothly::
+
+    r~_k = r_k - z_k,   z_k = sum_j e_j g(k - j),   g(m) = p^m (1 + m a + (m a)^2 / 2)
+    p = exp(-Ts / tau),  a = Ts / tau
+
+g is the complement of the step response of ``1 / (tau s + 1)^3`` sampled at the
+instants, so a step of height H becomes ``H (1 - g)``: an S-curve with zero velocity and
+acceleration at both ends and peak rate ``(2 / e^2) H / tau``, reaching the step exactly
+(z decays to 0, no overshoot of r~). A reference that never moves faster than ``rate``
+(the paper's sines, ramps below it) is passed bit for bit. z is realized exactly by the
+three sums S0 = sum e p^m, S1 = sum e m p^m, S2 = sum e m^2 p^m, advanced each sample by
+``S2 <- p (S2 + 2 S1 + S0)``, ``S1 <- p (S1 + S0)``, ``S0 <- p S0 + e_k``, and
+``z = S0 + a S1 + a^2 S2 / 2``. :class:`ReferenceShaping` derives rate and tau from the
+linear loop (its docstring); this is an addition to the paper, off in the reproduction.
+
 References
 ----------
 K. J. Astrom and L. Rundqwist, "Integrator windup and how to avoid it", ACC 1989.
@@ -40,15 +59,16 @@ K. J. Astrom and B. Wittenmark, *Computer-Controlled Systems*, 3rd ed., Sec. 9.4
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
 from pneutrack._types import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, METHODS, Array
-from pneutrack.design import check_name, design, discrete_realization, realize
+from pneutrack.design import Design, check_name, design, discrete_realization, realize
 from pneutrack.errors import DesignError
-from pneutrack.loops import closed_loop_check
+from pneutrack.loops import closed_loop, closed_loop_check
 from pneutrack.params import RigParams
 
 __all__ = [
@@ -56,6 +76,10 @@ __all__ = [
     "controller_step",
     "anti_windup_gain",
     "feedback_subspace",
+    "ReferenceShaping",
+    "ramp_demand",
+    "shape_references",
+    "SHAPER_LEN",
     "build_controller",
     "export_design",
 ]
@@ -176,6 +200,156 @@ def _step_packed(S: Array, mem: Array, w: Array) -> None:  # pragma: no cover - 
     controller_step(S, n, mem[0], mem[3 : 3 + n], w, mem[1:3], mem[3 + n :])
 
 
+#: Layout of the shaper's state vector (length SHAPER_LEN), per channel (F, x) pairs.
+_SH_RATE, _SH_P, _SH_A, _SH_PREV, _SH_S0, _SH_S1, _SH_S2 = 0, 2, 4, 6, 8, 10, 12
+_SH_STARTED = 14
+SHAPER_LEN = 15
+
+
+@njit(cache=True, fastmath=False)
+def shape_references(sh: Array, w: Array) -> None:  # pragma: no cover - compiled
+    """Shape ``w[0]``, ``w[1]`` (F_ref, x_ref deviations) in place (module docstring).
+
+    ``sh`` (SHAPER_LEN,) holds ``rate Ts``, p, a per channel, then the state (previous
+    raw reference, S0, S1, S2) and a started flag; an unstarted shaper takes the first
+    reference as where it stands (no excess).
+    """
+    if sh[_SH_STARTED] == 0.0:
+        sh[_SH_PREV] = w[0]
+        sh[_SH_PREV + 1] = w[1]
+        sh[_SH_STARTED] = 1.0
+    for i in range(2):
+        r = w[i]
+        dr = r - sh[_SH_PREV + i]
+        sh[_SH_PREV + i] = r
+        lim = sh[_SH_RATE + i]
+        exc = 0.0
+        if dr > lim:
+            exc = dr - lim
+        elif dr < -lim:
+            exc = dr + lim
+        p = sh[_SH_P + i]
+        s0 = sh[_SH_S0 + i]
+        s1 = sh[_SH_S1 + i]
+        s2 = sh[_SH_S2 + i]
+        if s0 == 0.0 and s1 == 0.0 and s2 == 0.0 and exc == 0.0:
+            continue  # nothing absorbed: r passes bit for bit
+        s2 = p * (s2 + 2.0 * s1 + s0)
+        s1 = p * (s1 + s0)
+        s0 = p * s0 + exc
+        a = sh[_SH_A + i]
+        z = s0 + a * s1 + 0.5 * a * a * s2
+        tiny = 1e-12 * lim
+        if exc == 0.0 and abs(s0) <= tiny and abs(a * s1) <= tiny and abs(0.5 * a * a * s2) <= tiny:
+            s0 = s1 = s2 = z = 0.0  # released to 1e-12 of one sample's rate: exact again
+        sh[_SH_S0 + i] = s0
+        sh[_SH_S1 + i] = s1
+        sh[_SH_S2 + i] = s2
+        w[i] = r - z
+
+
+@njit(cache=True, fastmath=False)
+def _step_packed_shaped(
+    S: Array, mem: Array, sh: Array, w: Array
+) -> None:  # pragma: no cover - compiled
+    """:func:`_step_packed` after :func:`shape_references` on ``w``."""
+    shape_references(sh, w)
+    n = S.shape[0] - 2
+    controller_step(S, n, mem[0], mem[3 : 3 + n], w, mem[1:3], mem[3 + n :])
+
+
+@dataclass(frozen=True)
+class ReferenceShaping:
+    """Rates and time constants of the reference shaper (module docstring).
+
+    Parameters
+    ----------
+    rate_F, rate_x : float
+        Pass-through rates [N/s, m/s]: a reference moving at most this fast is unchanged.
+    tau_F, tau_x : float
+        Release time constants [s]: a step of height H becomes an S-curve with peak rate
+        ``(2 / e^2) H / tau`` (0.27 H / tau).
+    """
+
+    rate_F: float
+    rate_x: float
+    tau_F: float
+    tau_x: float
+
+    def __post_init__(self) -> None:
+        for key in ("rate_F", "rate_x", "tau_F", "tau_x"):
+            v = getattr(self, key)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (math.isfinite(v) and v > 0)
+            ):
+                raise DesignError(f"reference shaping {key} = {v!r}: must be a finite number > 0")
+            object.__setattr__(self, key, float(v))
+
+    #: Fraction of the valve range a single-channel ramp at the pass-through rate may ask.
+    RAMP_BUDGET = 0.9
+    #: Peak rate of the release of a design step, as a fraction of the pass-through rate.
+    RELEASE_BUDGET = 0.5
+
+    @classmethod
+    def derive(cls, rig: RigParams, name: str = "proposed") -> ReferenceShaping:
+        """Defaults from the rig's linear loop (H(s) with the controller ``name``).
+
+        ``rate_i = 0.9 u_max / max(|u_a|, |u_b|)`` over the linear loop's response to a
+        unit ramp on reference i (the valve demand per N/s or m/s, peak over 3 s), so a
+        ramp at the pass-through rate asks at most 90 % of the valve range. ``tau_i`` makes
+        a design step (``F_max / 2``, ``L / 6``: 500 N and 50 mm for Table 1) release at
+        half that rate: ``tau_i = (2 / e^2) H_i / (0.5 rate_i)``.
+        """
+        d = design(rig)
+        peaks = ramp_demand(d, name)
+        u_max = rig.valve.u_max
+        rates = [cls.RAMP_BUDGET * u_max / pk for pk in peaks]
+        heights = (0.5 * rig.sensors.F_max, rig.paper.L / 6.0)
+        k = 2.0 / math.e**2
+        taus = [k * h / (cls.RELEASE_BUDGET * r) for h, r in zip(heights, rates, strict=True)]
+        return cls(rate_F=rates[0], rate_x=rates[1], tau_F=taus[0], tau_x=taus[1])
+
+    def state(self, Ts: float) -> Array:
+        """A fresh shaper state vector for sampling period ``Ts``."""
+        sh = np.zeros(SHAPER_LEN)
+        sh[_SH_RATE] = self.rate_F * Ts
+        sh[_SH_RATE + 1] = self.rate_x * Ts
+        sh[_SH_P] = math.exp(-Ts / self.tau_F)
+        sh[_SH_P + 1] = math.exp(-Ts / self.tau_x)
+        sh[_SH_A] = Ts / self.tau_F
+        sh[_SH_A + 1] = Ts / self.tau_x
+        return sh
+
+    def to_dict(self) -> dict[str, float]:
+        return {"rate_F": self.rate_F, "rate_x": self.rate_x, "tau_F": self.tau_F,
+                "tau_x": self.tau_x}  # fmt: skip
+
+
+def ramp_demand(d: Design, name: str, horizon: float = 3.0) -> tuple[float, float]:
+    """Peak valve demand max(|u_a|, |u_b|) [V] of the linear loop per unit reference ramp.
+
+    The continuous closed loop of :func:`pneutrack.loops.closed_loop`, sampled exactly at
+    the rig's Ts, driven by the samples r_k = k Ts of a unit ramp on one reference at a
+    time: (per N/s of F_ref, per m/s of x_ref). With s_i the unit-step response, the ramp
+    ``r_k = Ts sum_{m=1..k} 1`` gives ``y_k = Ts sum_{i<k} s_i``.
+    """
+    Ts = d.rig.timing.Ts
+    cl = closed_loop(d, name)
+    n = int(round(horizon / Ts))
+    steps = cl.step(n, Ts)  # (n, outputs, inputs)
+    iu = [cl.outputs.index("u_a"), cl.outputs.index("u_b")]
+    out = []
+    for j in range(2):
+        ramp = Ts * np.cumsum(steps[:, iu, j], axis=0)
+        peak = float(np.max(np.abs(ramp[:-1]))) if n > 1 else 0.0
+        if not peak > 0:
+            raise DesignError(f"controller {name!r}: no valve demand for a ramp on reference {j}")
+        out.append(peak)
+    return out[0], out[1]
+
+
 def feedback_subspace(A: Array, B_y: Array, rtol: float = 1e-10) -> Array:
     """Orthonormal basis (n, r) of the controllable subspace of ``(A, B_y)``.
 
@@ -265,9 +439,11 @@ class StateSpaceController:
     u_max : float
         Command limit [V]; ``u`` is clipped to ``[-u_max, u_max]``.
     anti_windup : bool
-        Feed the saturation back into the state (module docstring).
+        Feed the saturation back into the feedback states (module docstring).
     method : str
         How the continuous design was sampled ('tustin', 'zoh', or 'static').
+    shaping : ReferenceShaping, optional
+        Shape the references inside the controller (module docstring); None: off.
     """
 
     name: str
@@ -279,6 +455,7 @@ class StateSpaceController:
     u_max: float
     anti_windup: bool = False
     method: str = "tustin"
+    shaping: ReferenceShaping | None = None
     L: Array = field(init=False, repr=False)
     S: Array = field(init=False, repr=False)
     _xc: Array = field(init=False, repr=False)
@@ -318,6 +495,7 @@ class StateSpaceController:
         self._u = self._mem[1:3]
         self._xc = self._mem[3 : 3 + n]
         self._scratch = self._mem[3 + n :]
+        self._sh = self.shaping.state(self.Ts) if self.shaping is not None else np.zeros(0)
 
     def __setattr__(self, name: str, value: object) -> None:
         super().__setattr__(name, value)
@@ -347,6 +525,8 @@ class StateSpaceController:
         """
         n = self.order
         self._xc[:] = 0.0
+        if self.shaping is not None:
+            self._sh[:] = self.shaping.state(self.Ts)
         if u0 is None:
             return
         target = np.asarray(u0, dtype=np.float64).reshape(2)
@@ -373,8 +553,16 @@ class StateSpaceController:
         recompilation or a typing error). The returned array is reused by the next call;
         copy it to keep it.
         """
-        _step_packed(self.S, self._mem, w)
+        if self.shaping is None:
+            _step_packed(self.S, self._mem, w)
+        else:
+            _step_packed_shaped(self.S, self._mem, self._sh, w)
         return self._u
+
+    @property
+    def shaper_state(self) -> Array:
+        """The shaper's state vector for the compiled simulator (empty when off); shared."""
+        return self._sh
 
     def to_dict(self) -> dict[str, object]:
         """Matrices and settings as plain lists (JSON ready)."""
@@ -384,6 +572,7 @@ class StateSpaceController:
             "method": self.method,
             "u_max": self.u_max,
             "anti_windup": self.anti_windup,
+            "shaping": self.shaping.to_dict() if self.shaping is not None else None,
             "A": self.A.tolist(),
             "B": self.B.tolist(),
             "C": self.C.tolist(),
@@ -402,6 +591,7 @@ def build_controller(
     *,
     method: str = "tustin",
     anti_windup: bool = False,
+    shaping: bool | ReferenceShaping = False,
     check: bool = True,
 ) -> StateSpaceController:
     """The sampled controller ``name`` ready to step, at ``rig.timing.Ts``.
@@ -413,8 +603,12 @@ def build_controller(
     method : {'tustin', 'zoh'}
         Tustin (bilinear, default) or zero-order hold on the controller's input.
     anti_windup : bool
-        Observer-form anti-windup (module docstring); an addition to the paper, off in
-        the faithful reproduction.
+        Observer-form anti-windup on the feedback states (module docstring); an addition
+        to the paper, off in the faithful reproduction.
+    shaping : bool or ReferenceShaping
+        Reference shaping inside the controller (module docstring): True derives the
+        rates and time constants from the rig (:meth:`ReferenceShaping.derive`); an
+        addition to the paper, off in the faithful reproduction.
     check : bool
         Run :func:`pneutrack.loops.closed_loop_check` (default) and refuse a design that
         fails it. The check is cached per design, so it runs once per distinct rig,
@@ -449,11 +643,20 @@ def build_controller(
         u_max=rig.valve.u_max,
         anti_windup=anti_windup,
         method=method if Gd.n else "static",
+        shaping=(
+            ReferenceShaping.derive(rig, name)
+            if shaping is True
+            else (shaping if isinstance(shaping, ReferenceShaping) else None)
+        ),
     )
 
 
 def export_design(
-    rig: RigParams, name: str, method: str = "tustin", anti_windup: bool = False
+    rig: RigParams,
+    name: str,
+    method: str = "tustin",
+    anti_windup: bool = False,
+    shaping: bool | ReferenceShaping = False,
 ) -> dict[str, object]:
     """The controller ``name`` as a JSON-ready dict (SI units, deviations from (F0, x0)).
 
@@ -461,7 +664,8 @@ def export_design(
 
         {"controller", "inputs": ["F_ref", "x_ref", "F", "x"], "outputs": ["u_a", "u_b"],
          "continuous": {"A", "B", "C", "D"},
-         "discrete": {"Ts", "method", "A", "B", "C", "D", "u_max", "anti_windup", "L"},
+         "discrete": {"Ts", "method", "A", "B", "C", "D", "u_max", "anti_windup", "L",
+                      "shaping": null or {"rate_F", "rate_x", "tau_F", "tau_x"}},
          "derived": {"eta", "K_E", "beta", "alpha", "h": [h2, h1, h0], "g": [g4, ..., g0]}}
 
     ``anti_windup`` does not change (A, B, C, D); the saturation ``u_max`` [V] and the
@@ -474,7 +678,7 @@ def export_design(
         Unknown name or method, or the design fails :func:`pneutrack.loops.closed_loop_check`.
     """
     d = design(rig)
-    ctrl = build_controller(rig, name, method=method, anti_windup=anti_windup)
+    ctrl = build_controller(rig, name, method=method, anti_windup=anti_windup, shaping=shaping)
     r = realize(d, name)
     return {
         "controller": name,
@@ -491,6 +695,7 @@ def export_design(
             "u_max": ctrl.u_max,
             "anti_windup": ctrl.anti_windup,
             "L": ctrl.L.tolist(),
+            "shaping": ctrl.shaping.to_dict() if ctrl.shaping is not None else None,
         },
         "derived": d.derived(),
     }

@@ -5,7 +5,8 @@ One control sample k, at t_k = k Ts::
     y_k    = measure(X(t_k))                 load cell ([sensors] load_cell) and potentiometer:
                                              ideal (paper) or noisy 12-bit A/D (rig)
     w_k    = (F_ref_k - F0, x_ref_k - x0, y_k - (F0, x0))
-    u_k    = controller.step(w_k)            the same kernel the real-time loop runs
+    u_k    = controller.step(w_k)            the same kernels the real-time loop runs
+                                             (reference shaping, when on, first)
     u_da   = D/A(u_k)                        ideal (paper) or 12-bit around the 5 V centre (rig)
     X(t_k+1) = RK4^substeps(X(t_k), u held)  zero-order hold on [t_k, t_k+1)
                                              (or u_{k-1} with a one-sample computation delay)
@@ -29,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from pneutrack._types import CHANNELS, Array
-from pneutrack.discrete import StateSpaceController, controller_step
+from pneutrack.discrete import StateSpaceController, controller_step, shape_references
 from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.plant import I_LOAD_CELL, PAPER, Plant, force, load_cell_force
 from pneutrack.results import SimResult
@@ -49,6 +50,7 @@ def _loop(
     n_c: int,
     u_max: float,
     xc: Array,
+    sh: Array,
     refs: Array,
     noise: Array,
     op: Array,
@@ -77,6 +79,8 @@ def _loop(
         w[1] = refs[k, 1] - op[1]
         w[2] = y[0] - op[0]
         w[3] = y[1] - op[1]
+        if sh.shape[0] > 0:
+            shape_references(sh, w)
         controller_step(S, n_c, u_max, xc, w, u, scratch)
         row = out[k]
         row[0] = k * Ts
@@ -168,12 +172,14 @@ def simulate(
     )
     rows, status = _loop(
         plant.kind, plant.pp, X, 1, controller.S, controller.order, controller.u_max,
-        controller._xc, refs, noise, op, sm.vector, nsub, rig.timing.Ts / nsub, delay, u_prev, out,
+        controller._xc, controller.shaper_state, refs, noise, op, sm.vector, nsub,
+        rig.timing.Ts / nsub, delay, u_prev, out,
     )  # fmt: skip
     meta = {
         "plant": plant.name,
         "controller": controller.name,
         "anti_windup": controller.anti_windup,
+        "shaping": controller.shaping.to_dict() if controller.shaping is not None else None,
         "seed": seed,
         "Ts": rig.timing.Ts,
         "substeps": nsub,

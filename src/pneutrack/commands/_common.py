@@ -74,7 +74,15 @@ def add_controller(p: argparse.ArgumentParser, default: str | None = "p") -> Non
     p.add_argument(
         "--anti-windup",
         action="store_true",
-        help="observer-form anti-windup (off in the faithful reproduction)",
+        help="observer-form anti-windup on the feedback states (beyond the paper; off in "
+        "the faithful reproduction)",
+    )
+    p.add_argument(
+        "--shape-refs",
+        action="store_true",
+        help="shape the references inside the controller: steps become S-curves, slow "
+        "references pass unchanged; rates derived from the rig (beyond the paper; "
+        "docs/controller-options.md)",
     )
     p.add_argument(
         "--method",

@@ -190,7 +190,10 @@ def _run(args: argparse.Namespace, stop: list[bool], checkpoint: Callable[[], No
         raise ParameterError(f"--rt-priority {args.rt_priority}: allowed 1..99")
     refuse_previous_run(args)
     checkpoint()
-    ctrl = build_controller(rig, args.controller, method=args.method, anti_windup=args.anti_windup)
+    ctrl = build_controller(
+        rig, args.controller, method=args.method, anti_windup=args.anti_windup,
+        shaping=args.shape_refs,
+    )  # fmt: skip
     checkpoint()
     backend = make_backend(
         args.backend, rig, seed=args.seed, fast=args.fast, n_samples=len(refs),
@@ -218,6 +221,7 @@ def _run(args: argparse.Namespace, stop: list[bool], checkpoint: Callable[[], No
                 "plant": "rig" if args.backend == "sim" else args.backend,
                 "controller": ctrl.name,
                 "anti_windup": ctrl.anti_windup,
+                "shaping": ctrl.shaping.to_dict() if ctrl.shaping is not None else None,
                 "method": ctrl.method,
                 "scenario": scenario.name,
                 "duration": scenario.duration,

@@ -49,7 +49,10 @@ def run(args: argparse.Namespace) -> int:
     rig = load_rig_args(args)
     scenario = load_scenario_args(args, rig)
     plant = make_plant(rig, args.plant)
-    ctrl = build_controller(rig, args.controller, method=args.method, anti_windup=args.anti_windup)
+    ctrl = build_controller(
+        rig, args.controller, method=args.method, anti_windup=args.anti_windup,
+        shaping=args.shape_refs,
+    )  # fmt: skip
     extra = {"scenario": scenario.name, "duration": scenario.duration, "ended": "completed"}
     try:
         result = simulate(plant, ctrl, scenario.references(rig), seed=args.seed)
