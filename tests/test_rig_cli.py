@@ -292,3 +292,65 @@ def test_sighup_stops_the_loop_like_ctrl_c(tmp_path: Path) -> None:
     assert man["status"] == "interrupted"
     assert man["backend"]["final_command_counts"] == [2048, 2048]
     assert len(read_log_csv(out / "log.csv")) == man["samples"]
+
+
+def _start_real_time_run(tmp_path: Path) -> tuple[subprocess.Popen[str], Path]:
+    """A 30 s real-clock `run --backend sim` child, returned once 300 rows are on disk."""
+    out = tmp_path / "run"
+    rigfile = tmp_path / "rig.toml"
+    rigfile.write_text("[safety]\nwatchdog_missed = 100000\n")  # a shared machine stalls
+    proc = subprocess.Popen(
+        cmd("run", "--backend", "sim", "--scenario", "fig8a", "--duration", "30",
+            "--rig", str(rigfile), "--out", str(out)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )  # fmt: skip
+    end = time.monotonic() + 60
+    log_csv = out / "log.csv"
+    while time.monotonic() < end:
+        if log_csv.exists() and log_csv.read_text().count("\n") > 300:
+            return proc, out
+        if proc.poll() is not None:
+            break
+        time.sleep(0.02)
+    proc.kill()
+    _, err = proc.communicate(timeout=30)
+    pytest.fail(f"no log rows within 60 s: {err}")
+
+
+def test_repeated_signals_while_finishing_leave_a_final_manifest(tmp_path: Path) -> None:
+    """SIGINT, then SIGINT again and again while the run stops (the loop's last sample, the
+    safe state, the last log chunk, the manifest): every one after the first is recorded,
+    none cuts the ending short. The manifest ends 'interrupted' with the valves centred,
+    never 'running'."""
+    proc, out = _start_real_time_run(tmp_path)
+    sent = 0
+    try:
+        end = time.monotonic() + 10
+        # A signal every ~0.2 ms until the manifest is final: some land in every phase of
+        # the ending. (The kernel merges signals still pending, so fewer may arrive.)
+        while proc.poll() is None and time.monotonic() < end:
+            try:
+                if read_json(out / "manifest.json")["status"] != "running":
+                    break
+            except Exception:  # noqa: BLE001 - read between two writes: try again
+                pass
+            proc.send_signal(signal.SIGINT)
+            sent += 1
+            time.sleep(2e-4)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=30)
+    man = read_json(out / "manifest.json")
+    assert man["status"] == "interrupted", (man["status"], err)
+    assert sent >= 2 and len(man["signals_received"]) >= 2, (sent, man["signals_received"])
+    assert set(man["signals_received"]) == {"SIGINT"}
+    assert man["backend"]["final_command_counts"] == [2048, 2048]
+    assert any(
+        e["event"] == "safe_state" and e["why"] == "interrupted" for e in man["backend"]["events"]
+    )
+    assert len(read_log_csv(out / "log.csv")) == man["samples"]
+    assert proc.returncode == 130 and "Traceback" not in err, err

@@ -266,6 +266,64 @@ def test_a_signal_stops_the_loop_after_a_whole_sample_logged_and_counted(
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
 
 
+def test_a_second_signal_raises_only_until_the_request_is_held() -> None:
+    """Before hold() a second signal is the way out of a start-up that hangs
+    (KeyboardInterrupt); after it every signal is recorded and none raises."""
+    import signal
+
+    from pneutrack._signals import stop_on_signals
+
+    with stop_on_signals() as stop:
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs before os.kill returns
+        assert stop.requested and not stop.held
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGTERM)
+        stop.hold()
+        for sig in (signal.SIGINT, signal.SIGHUP, signal.SIGINT):
+            os.kill(os.getpid(), sig)
+    assert stop.received == ["SIGINT", "SIGTERM", "SIGINT", "SIGHUP", "SIGINT"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+
+
+def test_a_signal_during_the_safe_state_does_not_cut_it_short(rig: RigParams, plant: Plant) -> None:
+    """Ctrl-C stops the loop; more Ctrl-C while the valves are being centred (the safe state
+    and the deactivation) are recorded in the stop request, and the run still ends
+    'interrupted' with its centre confirmed, not with a KeyboardInterrupt out of the safe
+    state (before, the default handler was back in place there)."""
+    import signal
+
+    from pneutrack._signals import StopRequest
+
+    class SignalledWhileCentring(SimBackend):
+        armed = False
+
+        def _write_safe(self, c: int) -> None:
+            if self.armed:
+                os.kill(os.getpid(), signal.SIGINT)
+            super()._write_safe(c)
+
+    be = SignalledWhileCentring(plant, seed=0, n_samples=700)
+
+    def ctrl_c(k: int) -> None:
+        if k == 250:
+            be.armed = True
+            os.kill(os.getpid(), signal.SIGINT)
+
+    stop = StopRequest()
+    res = run_loop(
+        be, build_controller(rig, "p"), step_refs(rig, 600), rig=rig, clock=FakeClock(),
+        on_sample=ctrl_c, stop=stop,
+    )  # fmt: skip
+    assert res.status == "interrupted" and len(res) == 251
+    c = be.calibration.centre_counts
+    assert be.held_counts == (c, c) and res.backend["final_command_counts"] == [c, c]
+    assert [e["why"] for e in res.backend["events"] if e["event"] == "safe_state"][-2:] == [
+        "interrupted", "deactivate",
+    ]  # fmt: skip
+    assert len(stop.received) >= 3 and stop.held
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def test_read_fault_is_a_rig_fault_in_safe_state(rig: RigParams, plant: Plant) -> None:
     def broken(k: int, cF: float, cx: float) -> tuple[float, float]:
         if k == 50:

@@ -14,6 +14,11 @@ Nothing is written into ``--out`` before the back-end is configured (a failed st
 the directory as it was), and a directory that holds a run (``manifest.json`` or
 ``log.csv``) is refused unless ``--force`` is given.
 
+From the moment the run starts writing ``--out`` signals are held
+(:meth:`pneutrack._signals.StopRequest.hold`): the first stops the loop at the next sample,
+and no later one cuts short the safe state, the last log chunk or the final manifest; the
+manifest lists every signal received (``signals_received``).
+
 Exit codes: 0 completed; 2 tripped, rig fault or bad input (one line on stderr);
 130 interrupted (Ctrl-C or SIGTERM), valves centred, log kept.
 """
@@ -37,6 +42,7 @@ from pneutrack.commands._common import (
 if TYPE_CHECKING:
     from collections.abc import Callable
 
+    from pneutrack._signals import StopRequest
     from pneutrack.params import RigParams
     from pneutrack.rig.interface import RigBackend
 
@@ -151,19 +157,21 @@ def run(args: argparse.Namespace) -> int:
     SIGINT, SIGTERM and SIGHUP are held from the first line (``rig.loop.stop_on_signals``):
     one during the start-up ends it at the next checkpoint, before the valves are ever
     driven (exit 130); one during the loop stops it at the next sample, valves centred.
+    Before the run writes ``--out`` a second signal interrupts at once; after, signals are
+    only recorded, and the run always ends with its final manifest.
     """
     from pneutrack._signals import stop_on_signals
 
     with stop_on_signals() as stop:
 
         def checkpoint() -> None:
-            if stop[0]:
+            if stop.requested:
                 raise KeyboardInterrupt
 
         return _run(args, stop, checkpoint)
 
 
-def _run(args: argparse.Namespace, stop: list[bool], checkpoint: Callable[[], None]) -> int:
+def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], None]) -> int:
     import contextlib
     import sys
     import time
@@ -202,6 +210,9 @@ def _run(args: argparse.Namespace, stop: list[bool], checkpoint: Callable[[], No
     try:
         checkpoint()
         sched = request_realtime_priority(args.rt_priority) if args.rt_priority else "default"
+        # The run takes over --out here: from now on it must end with a final manifest, so
+        # a signal only asks the loop to stop (at its first sample, if it comes before).
+        stop.hold()
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "rig.toml", rig_to_toml(rig))
@@ -248,14 +259,18 @@ def _run(args: argparse.Namespace, stop: list[bool], checkpoint: Callable[[], No
                 with contextlib.suppress(OSError):  # the first error is the one to report
                     log.close()
                 written = log.rows_written
-            recorder.finish(f"error: {exc!r}", ended=f"error: {exc!r}", samples=written)
+            recorder.finish(
+                f"error: {exc!r}", ended=f"error: {exc!r}", samples=written,
+                signals_received=list(stop.received),
+            )  # fmt: skip
             raise
     finally:
         backend.close()
     log.close()
     summary = result.summary()
     recorder.finish(
-        result.status, ended=result.status, wall_time=time.monotonic() - t_wall, **{
+        result.status, ended=result.status, wall_time=time.monotonic() - t_wall,
+        signals_received=list(stop.received), **{
             k: v for k, v in summary.items() if k != "status"
         },
     )  # fmt: skip

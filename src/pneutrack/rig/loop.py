@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pneutrack._signals import stop_on_signals
+from pneutrack._signals import StopRequest, stop_on_signals
 from pneutrack._types import LOOP_CHANNELS, OVERRUN_POLICIES, JsonDict
 from pneutrack.discrete import StateSpaceController
 from pneutrack.errors import ParameterError, RigFault
@@ -153,7 +153,7 @@ def run_loop(
     start_delay: float | None = None,
     reset_controller: bool = True,
     on_sample: Callable[[int], None] | None = None,
-    stop: list[bool] | None = None,
+    stop: StopRequest | None = None,
 ) -> LoopResult:
     """Run ``controller`` against ``backend`` for ``len(references)`` samples.
 
@@ -185,9 +185,11 @@ def run_loop(
         Time from the call to the first deadline [s] (default one Ts).
     on_sample : callable, optional
         Called with k after each served sample (tests use it to inject faults).
-    stop : list of one bool, optional
+    stop : StopRequest, optional
         A stop request shared with the caller's own signal handlers (set during start-up:
         the loop then stops at its first sample, valves centred). Default: a new one.
+        SIGINT, SIGTERM and SIGHUP set it; it is held (:meth:`StopRequest.hold`) for the
+        whole call, so a second signal never cuts the safe state short.
 
     Returns
     -------
@@ -230,62 +232,65 @@ def run_loop(
     log_failure: dict[str, Any] | None = None
     progress = _Progress()
     gc_was_enabled = gc.isenabled()
-    try:
-        if own:
-            backend.__enter__()
+    # Signals are held from here to the return: the loop stops at the top of the next
+    # sample after one, and nothing (a second Ctrl-C included) cuts the safe state short.
+    with stop_on_signals(stop) as flag:
+        flag.hold()
         try:
-            gc.collect()
-            gc.disable()
-            delay_ns = round((Ts if start_delay is None else start_delay) * 1e9)
-            with stop_on_signals(stop) as flag:
+            if own:
+                backend.__enter__()
+            try:
+                gc.collect()
+                gc.disable()
+                delay_ns = round((Ts if start_delay is None else start_delay) * 1e9)
                 _, trip = _cycles(
                     backend, controller, refs, rig, clk, perf, overrun, ilk, limiter, log, data,
                     delay_ns, on_sample, progress, flag,
                 )  # fmt: skip
-            if trip is not None:
-                status = f"tripped: {trip.interlock}"
-            elif log is not None:
-                # 'completed' means on disk: the last chunk is written after the last sample.
-                if not log.sync(_LOG_SYNC_TIMEOUT):
-                    raise LogFailure(
-                        f"{log.path}: not written within {_LOG_SYNC_TIMEOUT:g} s of the end"
-                    )
-                failure = log.failure()
-                if failure is not None:
-                    raise failure
-        except LogFailure as exc:
-            backend.fault(f"log failure: {exc}")  # safe state before anything else
-            status = f"log failure: {exc}"
-            if log is not None:
+                if trip is not None:
+                    status = f"tripped: {trip.interlock}"
+                elif log is not None:
+                    # 'completed' means on disk: the last chunk is written after the last sample.
+                    if not log.sync(_LOG_SYNC_TIMEOUT):
+                        raise LogFailure(
+                            f"{log.path}: not written within {_LOG_SYNC_TIMEOUT:g} s of the end"
+                        )
+                    failure = log.failure()
+                    if failure is not None:
+                        raise failure
+            except LogFailure as exc:
+                backend.fault(f"log failure: {exc}")  # safe state before anything else
+                status = f"log failure: {exc}"
+                if log is not None:
+                    log.error_reported = True
+                    # The writer discards all after its error: rows_written is final (unless
+                    # it hangs in a write: the sync timeout).
+                    log_failure = {"error": str(exc), "rows_on_disk": log.rows_written}
+            except KeyboardInterrupt:
+                backend.safe_state("interrupted")  # before anything else
+                status = "interrupted"
+            except RigFault as exc:
+                backend.safe_state(f"rig fault: {exc}")
+                status = f"rig fault: {exc}"
+            finally:
+                if gc_was_enabled:
+                    gc.enable()
+                if own:
+                    backend.__exit__(None, None, None)
+                else:
+                    backend.deactivate()
+        except BaseException:
+            backend.safe_state("error")
+            raise
+        if log is not None and log_failure is None and status != "completed":
+            # A trip, a rig fault or Ctrl-C ended the run, valves centred: a log that failed
+            # as well goes into the result (its status stays), so the caller can finish the
+            # manifest; waiting for the disk costs the rig nothing now.
+            log.sync(_LOG_SYNC_TIMEOUT)
+            failure = log.failure()
+            if failure is not None:
                 log.error_reported = True
-                # The writer discards all after its error: rows_written is final (unless
-                # it hangs in a write: the sync timeout).
-                log_failure = {"error": str(exc), "rows_on_disk": log.rows_written}
-        except KeyboardInterrupt:
-            backend.safe_state("interrupted")  # before anything else
-            status = "interrupted"
-        except RigFault as exc:
-            backend.safe_state(f"rig fault: {exc}")
-            status = f"rig fault: {exc}"
-        finally:
-            if gc_was_enabled:
-                gc.enable()
-            if own:
-                backend.__exit__(None, None, None)
-            else:
-                backend.deactivate()
-    except BaseException:
-        backend.safe_state("error")
-        raise
-    if log is not None and log_failure is None and status != "completed":
-        # A trip, a rig fault or Ctrl-C ended the run, valves centred: a log that failed
-        # as well goes into the result (its status stays), so the caller can finish the
-        # manifest; waiting for the disk costs the rig nothing now.
-        log.sync(_LOG_SYNC_TIMEOUT)
-        failure = log.failure()
-        if failure is not None:
-            log.error_reported = True
-            log_failure = {"error": str(failure), "rows_on_disk": log.rows_written}
+                log_failure = {"error": str(failure), "rows_on_disk": log.rows_written}
     rows = data[: progress.rows]
     return LoopResult(
         data=rows,
@@ -336,11 +341,11 @@ def _cycles(
     delay_ns: int,
     on_sample: Callable[[int], None] | None,
     progress: _Progress,
-    stop: list[bool],
+    stop: StopRequest,
 ) -> tuple[int, Trip | None]:
     """The hot loop; returns (rows served, trip or None).
 
-    Raises KeyboardInterrupt at the start of a sample once ``stop[0]`` is set, and
+    Raises KeyboardInterrupt at the start of a sample once ``stop.requested`` is set, and
     LogFailure at the start of a sample once the log's writer has failed.
     """
     cal = backend.calibration
@@ -366,7 +371,7 @@ def _cycles(
     start = now() + delay_ns
     try:
         while k < n:
-            if stop[0]:
+            if stop.requested:
                 raise KeyboardInterrupt
             if log is not None and log.error is not None:
                 raise LogFailure(f"{log.path}: {log.error}")
