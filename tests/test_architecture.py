@@ -21,7 +21,7 @@ PACKAGE = Path(pneutrack.__file__).parent
 # Modules in one layer do not import each other: ``sim`` and ``rig`` stand beside each
 # other on the plant, the converters, the controller and the results.
 LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
-    ("foundation", frozenset({"errors", "_types", "_jitcache", "_signals"})),
+    ("foundation", frozenset({"errors", "_types", "_jitcache", "_signals", "_process"})),
     ("records", frozenset({"codec"})),
     ("gas laws", frozenset({"iso6358"})),
     ("parameter tables", frozenset({"tables"})),

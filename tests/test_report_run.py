@@ -11,6 +11,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
+from html import unescape
 from pathlib import Path
 from typing import Any
 
@@ -168,18 +169,78 @@ def test_rig_run_with_a_trip_shows_timing_and_the_trip(
     assert "timing: lateness median" in out and "trip: interlock force_limit" in out
 
 
-def test_rig_run_killed_before_its_final_manifest(tripped_dir: Path, tmp_path: Path) -> None:
-    """A provisional manifest (status running, no timing): timing recomputed from the log."""
+def _dead_pid() -> int:
+    """The pid of a child that has exited and been reaped."""
+    child = subprocess.Popen([sys.executable, "-c", ""])
+    child.wait(timeout=60)
+    return child.pid
+
+
+def _process_of(case: str) -> dict[str, Any] | None:
+    """A manifest's ``process`` record for each case of an unfinished run."""
+    import os
+    import socket
+
+    here = socket.gethostname()
+    if case == "alive":
+        return {"pid": os.getpid(), "host": here}  # this test process: alive
+    if case == "gone":
+        return {"pid": _dead_pid(), "host": here}
+    if case == "pid reused":
+        # The pid is alive (this process) but started at another time: not the run's.
+        from pneutrack._process import process_record
+
+        rec = process_record()
+        if "start_ticks" not in rec:
+            pytest.skip("no /proc start times on this system")
+        return {**rec, "start_ticks": rec["start_ticks"] + 1}
+    if case == "another host":
+        return {"pid": 1234, "host": here + "-elsewhere.invalid"}
+    return None  # 'unrecorded': a manifest of a pneutrack that recorded no process
+
+
+@pytest.mark.parametrize("case", ["gone", "pid reused", "alive", "another host", "unrecorded"])
+def test_a_manifest_still_saying_running_is_never_reported_finished(
+    tripped_dir: Path, tmp_path: Path, case: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A provisional manifest (status running, no timing): timing recomputed from the log,
+    and the report says in one line what became of the run's process (its pid on this
+    host alive, gone, or on another host), never that the run completed."""
     d = _copy(tripped_dir, tmp_path)
     man = read_json(d / "manifest.json")
-    for k in ("timing", "interlocks", "ended", "samples"):
-        man.pop(k)
+    for k in ("timing", "interlocks", "ended", "samples", "process"):
+        man.pop(k, None)
     man["status"], man["backend"] = "running", "sim"
+    proc = _process_of(case) or {}
+    if proc:
+        man["process"] = proc
     write_json(d / "manifest.json", man)
-    assert cli.main(["report", str(d)]) == 0
+    rows = len(read_log_csv(d / "log.csv"))
+    capsys.readouterr()
+    assert cli.main(["report", "--no-figures", str(d)]) == 0
+    out = capsys.readouterr().out
     html = (d / "report.html").read_text(encoding="utf-8")
-    assert "manifest never finalised" in html and "recomputed from the log" in html
-    assert read_json(d / "metrics.json")["partial"] is True
+    got = read_json(d / "metrics.json")
+    assert "recomputed from the log" in html and got["partial"] is True
+    assert "complete" not in out.splitlines()[0] and "Complete run" not in html
+    assert "completed" not in got["ended"]
+    line = next(x.strip() for x in out.splitlines() if x.strip().startswith(f"run in {d} "))
+    assert line in unescape(html)  # the same line in the terminal and the page
+    if case == "alive":
+        assert "IN PROGRESS" in out and "Run in progress" in html
+        assert got["ended"].startswith("running: in progress")
+        assert f"is in progress: its manifest says running and process {proc['pid']}" in line
+        assert f"{rows} rows logged so far" in line
+        return
+    assert "NOT FINISHED" in out and "Run not finished" in html
+    assert got["ended"].startswith("did not finish")
+    assert line.endswith(f"{rows} rows were logged; the valves' last state is unknown")
+    if case in ("gone", "pid reused"):
+        assert f"process {proc['pid']} on host {proc['host']} is gone (killed or crashed)" in line
+    elif case == "another host":
+        assert f"process 1234 on host {proc['host']} cannot be checked from this host" in line
+    else:
+        assert "names no process to check" in line
 
 
 def test_existing_metrics_keys_are_kept(sim_dir: Path, tmp_path: Path) -> None:

@@ -319,6 +319,61 @@ def _start_real_time_run(tmp_path: Path) -> tuple[subprocess.Popen[str], Path]:
     pytest.fail(f"no log rows within 60 s: {err}")
 
 
+def test_a_run_killed_mid_run_is_told_from_one_in_progress(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """kill -9 during `run` leaves the manifest saying running. While the process lives,
+    `report` says the run is in progress (and reports the rows so far) and `run --force`
+    refuses to clobber it; once it is gone, `report` and `run` say in one line that it did
+    not finish, with its pid, host and rows, and the report never calls it complete."""
+    import socket
+
+    from pneutrack import cli
+
+    proc, out = _start_real_time_run(tmp_path)
+    try:
+        man = read_json(out / "manifest.json")
+        assert man["status"] == "running"
+        assert man["process"]["pid"] == proc.pid
+        assert man["process"]["host"] == socket.gethostname()
+        capsys.readouterr()
+        assert cli.main(["report", "--no-figures", str(out)]) == 0
+        text = capsys.readouterr().out
+        assert "IN PROGRESS" in text and f"process {proc.pid} on this host" in text
+        assert "rows logged so far" in text
+        again = ["run", "--scenario", "fig8a", "--fast", "--duration", "0.5", "--out", str(out)]
+        assert cli.main([*again, "--force"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "is in progress" in err[0], err
+        assert "--force does not replace a run in progress" in err[0]
+        assert proc.poll() is None  # the live run goes on, its directory untouched
+        assert read_json(out / "manifest.json")["process"]["pid"] == proc.pid
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=30)  # reaped: the pid is gone
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=30)
+    assert read_json(out / "manifest.json")["status"] == "running"
+    rows = len(read_log_csv(out / "log.csv"))
+    gone = f"process {proc.pid} on host {socket.gethostname()} is gone (killed or crashed)"
+    capsys.readouterr()
+    assert cli.main(["report", "--no-figures", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert text.splitlines()[0].split(": ", 1)[1].startswith("NOT FINISHED, ended: did not finish")
+    assert (
+        f"run in {out} did not finish: its manifest still says running, and {gone}; "
+        f"{rows} rows were logged; the valves' last state is unknown"
+    ) in text
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert "Run not finished" in html and "Complete run" not in html
+    assert read_json(out / "metrics.json")["ended"].startswith("did not finish")
+    assert cli.main(again) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and gone in err[0] and f"{rows} rows were logged" in err[0], err
+    assert "give --force to replace it" in err[0]
+
+
 def test_repeated_signals_while_finishing_leave_a_final_manifest(tmp_path: Path) -> None:
     """SIGINT, then SIGINT again and again while the run stops (the loop's last sample, the
     safe state, the last log chunk, the manifest): every one after the first is recorded,

@@ -47,6 +47,7 @@ __all__ = [
     "timing_stats",
     "TimingStats",
     "Spread",
+    "count_log_rows",
 ]
 
 
@@ -369,3 +370,19 @@ def timing_stats(data: Array, Ts: float, realtime: bool) -> TimingStats:
         overruns=int(np.sum((late + comp) > Ts * 1e6)) if len(comp) else 0,
         missed_deadlines=int(np.sum(missed)) if len(missed) else 0,
     )
+
+
+# ---------------------------------------------------------------- reading a run
+
+
+def count_log_rows(path: str | Path) -> int | None:
+    """Complete data lines in a ``log.csv`` (a cut-short last one is not counted); None
+    when the file cannot be read. Reads in blocks: a long run's log is not loaded."""
+    n = 0
+    try:
+        with open(path, "rb") as fh:
+            while block := fh.read(1 << 20):
+                n += block.count(b"\n")
+    except OSError:
+        return None
+    return max(0, n - 1)  # the header

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING
 from pneutrack._types import CONTROLLERS, METHODS, PLANTS
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from pneutrack.params import RigParams
     from pneutrack.scenarios import Scenario
 
@@ -156,9 +158,30 @@ def add_out(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _unfinished_line(out: Path) -> tuple[str, bool] | None:
+    """(one line on the run in ``out``, whether it is in progress) when its manifest still
+    says ``running``; None otherwise (no manifest, an unreadable one, a finished run)."""
+    from pneutrack._process import unfinished_run
+    from pneutrack.errors import ParameterError
+    from pneutrack.results import count_log_rows, read_json
+
+    try:
+        man = read_json(out / "manifest.json")
+    except ParameterError:
+        return None
+    state = unfinished_run(man) if isinstance(man, dict) else None
+    if state is None:
+        return None
+    return state.describe(repr(str(out)), count_log_rows(out / "log.csv")), state.alive
+
+
 def refuse_previous_run(args: argparse.Namespace) -> None:
     """Refuse an ``--out`` that holds a previous run (a manifest.json or log.csv) unless
-    ``--force``; reads only, writes nothing.
+    ``--force``, and a run in progress even then; reads only, writes nothing.
+
+    A run whose manifest still says ``running`` is named for what it is: in progress (its
+    process is alive on this host: refused even with ``--force``), killed or crashed, or
+    not to be told (another host).
 
     Raises
     ------
@@ -168,12 +191,21 @@ def refuse_previous_run(args: argparse.Namespace) -> None:
 
     from pneutrack.errors import ParameterError
 
-    if args.force:
-        return
     out = Path(args.out)
     found = [m for m in RUN_MARKERS if (out / m).exists()]
-    if found:
+    if not found:
+        return
+    unfinished = _unfinished_line(out)
+    if unfinished is not None and unfinished[1]:
         raise ParameterError(
-            f"--out {str(out)!r} holds a previous run ({', '.join(found)}): give --force to "
-            "replace it, or another directory"
+            f"{unfinished[0]}; --force does not replace a run in progress: stop it first, "
+            "or give another --out"
         )
+    if args.force:
+        return
+    if unfinished is not None:
+        raise ParameterError(f"{unfinished[0]}; give --force to replace it, or another --out")
+    raise ParameterError(
+        f"--out {str(out)!r} holds a previous run ({', '.join(found)}): give --force to "
+        "replace it, or another directory"
+    )

@@ -5,6 +5,10 @@
 :func:`pneutrack.report.run_report.rebuild_run`), or the tree written by
 ``pneutrack reproduce`` (``DIR/<scenario>/<controller>/``; :func:`pneutrack.reproduce.rebuild`).
 Anything else is a :class:`~pneutrack.errors.ParameterError` naming the directory.
+
+A run directory whose manifest still says ``running`` (``pneutrack run`` killed, crashed,
+or still going) is reported with one line saying which, from its process record
+(:func:`pneutrack._process.unfinished_run`), and never as a completed run.
 """
 
 from __future__ import annotations

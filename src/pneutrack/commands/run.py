@@ -12,7 +12,9 @@ the measurements and the pressures are NaN (manifest ``backend.true_outputs``).
 
 Nothing is written into ``--out`` before the back-end is configured (a failed start leaves
 the directory as it was), and a directory that holds a run (``manifest.json`` or
-``log.csv``) is refused unless ``--force`` is given.
+``log.csv``) is refused unless ``--force`` is given. A run whose manifest still says
+``running`` is named for what it is (its process gone: killed or crashed; alive on this
+host: in progress, refused even with ``--force``; another host: cannot be told).
 
 From the moment the run starts writing ``--out`` signals are held
 (:meth:`pneutrack._signals.StopRequest.hold`): the first stops the loop at the next sample,

@@ -21,11 +21,14 @@ Real-time runs
 --------------
 For ``pneutrack run`` directories the report adds the manifest's timing statistics
 (:class:`Timing`), the interlocks in force (:class:`Interlocks`), the trip record
-(:class:`Trip`) and the back-end's lifecycle events (:class:`Backend`). A run killed before
-its manifest was finalised (``status: "running"``) has no timing in its manifest; the
-statistics are then recomputed from the log's timing columns
-(:func:`pneutrack.results.timing_stats`). The manifest is written by other modules and read
-leniently: a value of an unexpected type reads as absent ('?' in the report).
+(:class:`Trip`) and the back-end's lifecycle events (:class:`Backend`). A manifest that
+still says ``running`` is never reported as a finished run: its process is checked
+(:func:`pneutrack._process.unfinished_run`), and the run is shown as in progress (the rows
+logged so far), as not finished (the process is gone: killed or crashed), or as not to be
+told (another host). Such a manifest has no timing; the statistics are then recomputed
+from the log's timing columns (:func:`pneutrack.results.timing_stats`). The manifest is
+written by other modules and read leniently: a value of an unexpected type reads as absent
+('?' in the report).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pneutrack._process import UnfinishedRun, unfinished_run
 from pneutrack._types import JSON, JSONObject
 from pneutrack.codec import to_json
 from pneutrack.errors import ParameterError
@@ -236,6 +240,8 @@ class RunDir:
         is the manifest's status.
     cut_row : bool
         A cut-short last line was dropped.
+    unfinished : UnfinishedRun or None
+        The manifest still says ``running``: what became of its process.
     """
 
     path: Path
@@ -244,6 +250,7 @@ class RunDir:
     scenario: Scenario
     result: SimResult
     cut_row: bool
+    unfinished: UnfinishedRun | None = None
 
     @property
     def kind(self) -> str:
@@ -253,6 +260,8 @@ class RunDir:
     @property
     def ended(self) -> str:
         """How the run ended: the manifest's ``ended``, else its ``status``."""
+        if self.unfinished is not None:
+            return self.unfinished.status
         man = self.manifest
         ended = man.get("ended") or man.get("status") or "unknown"
         if ended == "running":
@@ -324,7 +333,7 @@ def load_run_dir(path: str | Path) -> RunDir:
     rig = load_rig(p / "rig.toml")
     sc = _read_scenario(p / "scenario.toml")
     res, cut = _read_log(p / "log.csv", str(man.get("status", "ok")))
-    return RunDir(p, man, rig, sc, res, cut)
+    return RunDir(p, man, rig, sc, res, cut, unfinished_run(man))
 
 
 def _steady_in_log(run: RunDir) -> tuple[Window, ...]:
@@ -432,6 +441,10 @@ class RunReport:
         The figure's file name in ``dir``.
     provenance : mapping
         Version, command line, seed, clock, ... as in the manifest.
+    unfinished : str
+        One line on a run whose manifest still says ``running`` ('' otherwise).
+    in_progress : bool
+        That run's process is alive on this host.
     """
 
     dir: Path
@@ -461,6 +474,8 @@ class RunReport:
     trip: Trip | None
     figure: str | None
     provenance: JSONObject
+    unfinished: str = ""
+    in_progress: bool = False
 
     @property
     def title(self) -> str:
@@ -512,7 +527,9 @@ def _partial_reasons(run: RunDir) -> list[str]:
     if bad:
         shown = ", ".join(str(b) for b in bad[:10]) + (", ..." if len(bad) > 10 else "")
         out.append(f"{len(bad)} malformed log line(s) skipped (line {shown}; 1 is the header)")
-    if run.ended not in OK_ENDINGS:
+    if run.unfinished is not None:
+        out.insert(0, run.unfinished.describe(run.path, len(run.result)))
+    elif run.ended not in OK_ENDINGS:
         out.append(f"the run ended: {run.ended}")
     return out
 
@@ -554,4 +571,6 @@ def run_report(run: RunDir, metrics: RunDirMetrics, figure: str | None = None) -
         trip=ilk.trips[0] if ilk and ilk.trips else None,
         figure=figure,
         provenance={k: man[k] for k in _PROVENANCE if k in man},
+        unfinished=run.unfinished.describe(run.path, len(run.result)) if run.unfinished else "",
+        in_progress=run.unfinished is not None and run.unfinished.alive,
     )

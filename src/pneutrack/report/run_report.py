@@ -56,7 +56,7 @@ def _draw(run: RunDir, s: RunReport, svg: bool = False) -> str:
 
     title = s.title
     if s.partial:
-        title += f" — partial, {s.duration_recorded:.3f} of {s.duration_planned:.3f} s"
+        title += f" — {_state(s)}, {s.duration_recorded:.3f} of {s.duration_planned:.3f} s"
     fig = fg.run_figure(run.result, title=title, controller=s.controller, steady=s.steady_kept)
     if s.trip is not None and s.trip.t is not None:
         for ax in fig.axes:
@@ -184,8 +184,17 @@ def _q(v: object) -> str:
     return "?" if v is None else str(v)
 
 
+def _state(s: RunReport) -> str:
+    """'complete', 'partial', or for a manifest still saying running 'in progress' (its
+    process alive) or 'not finished' (never 'complete')."""
+    if s.unfinished:
+        return "in progress" if s.in_progress else "not finished"
+    return "partial" if s.partial else "complete"
+
+
 def _ending_line(s: RunReport) -> str:
-    state = "PARTIAL" if s.partial else "complete"
+    state = _state(s)
+    state = state if state == "complete" else state.upper()
     return (
         f"{state}, ended: {s.ended}; {s.samples} of {s.samples_planned} samples "
         f"({s.duration_recorded:.3f} of {s.duration_planned:.3f} s)"
@@ -215,7 +224,7 @@ def text_summary(s: RunReport) -> str:
     m = s.metrics.metrics
     lines = [
         f"{s.title} / {s.controller} / {s.where}: {_ending_line(s)}",
-        *[f"  partial: {r}" for r in s.partial_reasons],
+        *[f"  {r}" if r == s.unfinished else f"  partial: {r}" for r in s.partial_reasons],
         "",
         format_text_table(METRIC_HEADER, metric_rows(m)),
     ]
@@ -254,6 +263,9 @@ def _ending_box(s: RunReport) -> str:
     if s.trip is not None or s.ended.startswith(("rig fault", "error", "diverged")):
         cls = "disagrees"
     verdict = "Partial run" if s.partial else "Complete run"
+    if s.unfinished:
+        verdict = "Run in progress" if s.in_progress else "Run not finished"
+        cls = "partly" if s.in_progress else "disagrees"
     reasons = "".join(f"<li>{_e(r)}</li>" for r in s.partial_reasons)
     notes = ""
     if s.partial:

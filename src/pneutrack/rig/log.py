@@ -18,6 +18,10 @@ The manifest follows the same rule: :class:`RunRecorder` writes a provisional
 ``manifest.json`` with ``status: "running"`` before the first sample and the final one
 (``completed``, ``tripped: <interlock>``, ``interrupted``, ``rig fault: ...``,
 ``log failure: ...``) at the end, each atomically (:func:`pneutrack.results.write_json`).
+Both name the process writing them (``process``: pid, host, start time;
+:func:`pneutrack._process.process_record`), so that a manifest left saying ``running`` by
+a killed process can be told from one whose run is still going
+(:func:`pneutrack._process.unfinished_run`).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from pneutrack._process import process_record
 from pneutrack._types import JsonDict
 from pneutrack.errors import PneutrackError
 from pneutrack.results import write_json
@@ -194,7 +199,8 @@ class RunRecorder:
         self.manifest = dict(manifest)
 
     def start(self) -> None:
-        """Write ``manifest.json`` with ``status: "running"``."""
+        """Write ``manifest.json`` with ``status: "running"`` and this ``process``."""
+        self.manifest.setdefault("process", process_record())
         write_json(self.dir / "manifest.json", {**self.manifest, "status": "running"})
 
     def finish(self, status: str, **extra: Any) -> JsonDict:
