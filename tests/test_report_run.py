@@ -243,6 +243,43 @@ def test_a_manifest_still_saying_running_is_never_reported_finished(
         assert "names no process to check" in line
 
 
+@pytest.mark.parametrize("command", ["run", "simulate"])
+def test_a_forced_run_leaves_no_file_of_the_run_it_replaces(
+    tmp_path: Path, command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`report` wrote its metrics, figures and page beside a run; `run --force` and
+    `simulate --force` into that directory remove them (and the run's own files, and
+    temporary files of a killed write) when the new run starts writing, keep any other
+    file, and a start that fails leaves the old run as it was."""
+    from pneutrack.results import REPORT_FILES, RUN_FILES
+
+    d = tmp_path / "run"
+    args = ["--scenario", "fig8a", "--controller", "p", "--duration", "1", "--out", str(d)]
+    assert cli.main(["simulate", *args]) == 0
+    assert cli.main(["report", "--svg", str(d)]) == 0
+    project = set(RUN_FILES) | set(REPORT_FILES)
+    assert {f.name for f in d.iterdir()} == project  # every name the code writes is known
+    (d / "notes.txt").write_text("the user's own file\n")
+    (d / ".report.html.k1ll3d_x.tmp").write_text("<html>cut short")
+    before = {f.name: f.read_bytes() for f in d.iterdir()}
+    fast = ["--fast"] if command == "run" else []
+    if command == "run":  # the back-end cannot be configured: nothing is written
+        failing = ["--backend", "udp://127.0.0.1:9?connect_timeout=0.1"]
+    else:  # the simulation cannot start
+        failing = ["--rig", str(tmp_path / "no-such-rig.toml")]
+    capsys.readouterr()
+    assert cli.main([command, *failing, *fast, "--force", *args]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert {f.name: f.read_bytes() for f in d.iterdir()} == before
+    assert cli.main([command, *fast, "--force", *args]) == 0
+    assert {f.name for f in d.iterdir()} == set(RUN_FILES) | {"notes.txt"}
+    assert (d / "notes.txt").read_text() == "the user's own file\n"
+    man = read_json(d / "manifest.json")
+    assert man["kind" if command == "run" else "ended"] == (
+        "rig run" if command == "run" else "completed"
+    )
+
+
 def test_existing_metrics_keys_are_kept(sim_dir: Path, tmp_path: Path) -> None:
     """A run of a reproduce tree keeps its group and variant when reported on its own."""
     d = _copy(sim_dir, tmp_path)

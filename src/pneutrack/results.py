@@ -47,7 +47,10 @@ __all__ = [
     "timing_stats",
     "TimingStats",
     "Spread",
+    "RUN_FILES",
+    "REPORT_FILES",
     "count_log_rows",
+    "clear_run_dir",
 ]
 
 
@@ -372,7 +375,12 @@ def timing_stats(data: Array, Ts: float, realtime: bool) -> TimingStats:
     )
 
 
-# ---------------------------------------------------------------- reading a run
+# ---------------------------------------------------------------- the files of a run directory
+
+#: The files ``simulate`` and ``run`` write into a run directory (the manifest first: it is
+#: what marks the directory as holding a run) and those ``pneutrack report`` adds beside.
+RUN_FILES = ("manifest.json", "log.csv", "rig.toml", "scenario.toml", "controller.json")
+REPORT_FILES = ("metrics.json", "figure.png", "figure.svg", "report.html")
 
 
 def count_log_rows(path: str | Path) -> int | None:
@@ -386,3 +394,24 @@ def count_log_rows(path: str | Path) -> int | None:
     except OSError:
         return None
     return max(0, n - 1)  # the header
+
+
+def clear_run_dir(out: str | Path) -> list[str]:
+    """Remove what a previous run left in ``out``; returns the names removed.
+
+    Only the files the package writes there (:data:`RUN_FILES`, the manifest first, so
+    that a directory cut short here is no longer taken for a run; then
+    :data:`REPORT_FILES`) and the temporary files of their atomic writes
+    (``.NAME.*.tmp``, left by a process killed while writing); nothing else is touched.
+    """
+    d = Path(out)
+    removed = []
+    for name in (*RUN_FILES, *REPORT_FILES):
+        p = d / name
+        if p.is_symlink() or p.is_file():
+            p.unlink()
+            removed.append(name)
+        for tmp in d.glob(f".{name}.*.tmp"):
+            if tmp.is_file():
+                tmp.unlink(missing_ok=True)
+    return removed

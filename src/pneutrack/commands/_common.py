@@ -209,3 +209,23 @@ def refuse_previous_run(args: argparse.Namespace) -> None:
         f"--out {str(out)!r} holds a previous run ({', '.join(found)}): give --force to "
         "replace it, or another directory"
     )
+
+
+def take_over_out(args: argparse.Namespace) -> None:
+    """Make ``--out`` ready for a new run, at the moment it starts writing there.
+
+    Checks again what :func:`refuse_previous_run` checked at the start (a run may have
+    begun in the directory since), then under ``--force`` removes the files a previous
+    run and its report left (:func:`pneutrack.results.clear_run_dir`: the package's own
+    file names only), so that no report, figure or metrics of that run stays beside the
+    new log.
+
+    Raises
+    ------
+    ParameterError
+    """
+    from pneutrack.results import clear_run_dir
+
+    refuse_previous_run(args)
+    if args.force:
+        clear_run_dir(args.out)

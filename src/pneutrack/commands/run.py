@@ -14,7 +14,10 @@ Nothing is written into ``--out`` before the back-end is configured (a failed st
 the directory as it was), and a directory that holds a run (``manifest.json`` or
 ``log.csv``) is refused unless ``--force`` is given. A run whose manifest still says
 ``running`` is named for what it is (its process gone: killed or crashed; alive on this
-host: in progress, refused even with ``--force``; another host: cannot be told).
+host: in progress, refused even with ``--force``; another host: cannot be told). When a
+forced run takes over, it first removes the files the previous run and its report left
+(:func:`pneutrack.results.clear_run_dir`), so that none of them describes the old run beside
+the new log.
 
 From the moment the run starts writing ``--out`` signals are held
 (:meth:`pneutrack._signals.StopRequest.hold`): the first stops the loop at the next sample,
@@ -39,6 +42,7 @@ from pneutrack.commands._common import (
     non_negative_int,
     positive_float,
     refuse_previous_run,
+    take_over_out,
 )
 
 if TYPE_CHECKING:
@@ -216,6 +220,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
         # a signal only asks the loop to stop (at its first sample, if it comes before).
         stop.hold()
         out = Path(args.out)
+        take_over_out(args)  # a run started there meanwhile; --force: the old run's files
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "rig.toml", rig_to_toml(rig))
         atomic_write_text(out / "scenario.toml", scenario.to_toml())

@@ -1,4 +1,9 @@
-"""``pneutrack simulate``: one closed-loop run written as a run directory."""
+"""``pneutrack simulate``: one closed-loop run written as a run directory.
+
+A ``--out`` that holds a run is refused unless ``--force``; a forced run removes the files
+the previous run and its report left (:func:`pneutrack.commands._common.take_over_out`)
+only once the simulation has run, so a start that fails leaves them as they were.
+"""
 
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ from pneutrack.commands._common import (
     non_negative_int,
     positive_float,
     refuse_previous_run,
+    take_over_out,
 )
 
 NAME = "simulate"
@@ -55,12 +61,14 @@ def run(args: argparse.Namespace) -> int:
         result = simulate(plant, ctrl, scenario.references(rig), seed=args.seed)
     except SimulationDiverged as exc:
         if exc.partial is not None:
+            take_over_out(args)
             save_run(
                 args.out, exc.partial, rig=rig, seed=args.seed, command=args.argv,
                 controller=ctrl.to_dict(), scenario_toml=scenario.to_toml(),
                 extra={**extra, "ended": f"diverged: {exc}"},
             )  # fmt: skip
         raise
+    take_over_out(args)
     save_run(
         args.out, result, rig=rig, seed=args.seed, command=args.argv,
         controller=ctrl.to_dict(), scenario_toml=scenario.to_toml(), extra=extra,
