@@ -408,4 +408,7 @@ def test_repeated_signals_while_finishing_leave_a_final_manifest(tmp_path: Path)
         e["event"] == "safe_state" and e["why"] == "interrupted" for e in man["backend"]["events"]
     )
     assert len(read_log_csv(out / "log.csv")) == man["samples"]
-    assert proc.returncode == 130 and "Traceback" not in err, err
+    # The last signal may be sent as the manifest is replaced and reach the process after
+    # 'run' has returned and given the handlers back: its default action then ends it.
+    assert proc.returncode in (130, -signal.SIGINT), err
+    assert "interrupted, valves centred, log kept" in err
