@@ -33,6 +33,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("linear model and sampled plant", frozenset({"linear", "sampled"})),
     ("design", frozenset({"design"})),
     ("closed loops", frozenset({"loops"})),
+    ("reference shaping", frozenset({"shaping"})),
     ("discrete controller", frozenset({"discrete"})),
     ("running a loop", frozenset({"sim", "rig"})),
     ("metrics", frozenset({"metrics"})),
@@ -45,9 +46,15 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
 # Arrows the layer order alone would allow but the architecture forbids: the analysis of a
 # run reads results, never the machinery that produced them.
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset(
-    {("metrics", m) for m in ("plant", "linear", "sampled", "design", "loops", "discrete")}
+    {
+        ("metrics", m)
+        for m in ("plant", "linear", "sampled", "design", "loops", "shaping", "discrete")
+    }
     | {("metrics", m) for m in ("sim", "rig")}
-    | {("report", m) for m in ("plant", "linear", "sampled", "design", "loops", "discrete")}
+    | {
+        ("report", m)
+        for m in ("plant", "linear", "sampled", "design", "loops", "shaping", "discrete")
+    }
     | {("report", m) for m in ("sim", "rig")}
 )
 

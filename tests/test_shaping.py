@@ -9,19 +9,14 @@ import numpy as np
 import pytest
 
 from pneutrack.design import design
-from pneutrack.discrete import (
-    SHAPER_LEN,
-    ReferenceShaping,
-    build_controller,
-    ramp_demand,
-    shape_references,
-)
+from pneutrack.discrete import build_controller
 from pneutrack.errors import DesignError
 from pneutrack.params import RigParams
 from pneutrack.plant import make_plant
 from pneutrack.rig import FakeClock, run_loop
 from pneutrack.rig.sim import SimBackend
 from pneutrack.scenarios import load_scenario
+from pneutrack.shaping import SHAPER_LEN, ReferenceShaping, ramp_demand, shape_references
 from pneutrack.sim import simulate
 
 TS = 1e-3

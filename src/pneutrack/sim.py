@@ -30,12 +30,13 @@ import numpy as np
 from numba import njit
 
 from pneutrack._types import CHANNELS, Array
-from pneutrack.discrete import StateSpaceController, controller_step, shape_references
+from pneutrack.discrete import StateSpaceController, controller_step
 from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.plant import I_LOAD_CELL, PAPER, Plant, force, load_cell_force
 from pneutrack.results import SimResult
 from pneutrack.sampled import STATUS_OK, STATUS_TEXT, advance, hold
 from pneutrack.sensors import dac, measure, sensor_model, sensor_noise
+from pneutrack.shaping import shape_references
 
 __all__ = ["simulate"]
 
