@@ -133,7 +133,7 @@ def test_design_export_shape(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         ("[paper]\nM = 1e300\n", [], "[paper] M = 1e+300: allowed |M| <= 1000 kg"),
         ("", ["--K-PX", "1e300"], "[design] K_PX = 1e+300: allowed |K_PX| <= 1e+06 V/m"),
         ("", ["--duration", "1e9"], "allowed up to 4000000 samples"),
-        ("", ["--out", ""], "--out: an empty path: name the run directory"),
+        ("", ["--out", ""], "--out: an empty path: name the directory to write"),
         ("", ["--scenario", "fig99"], "unknown scenario 'fig99'"),
         ("", ["--duration", "0"], "--duration"),
         ("", ["--duration", "-3"], "--duration"),

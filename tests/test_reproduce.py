@@ -4,6 +4,8 @@ commands, and one end-to-end run of the real command whose claim verdicts are pi
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import shutil
 import subprocess
@@ -14,6 +16,7 @@ from typing import Any
 
 import pytest
 
+import pneutrack.reproduce.execution
 import pneutrack.reproduce.rebuilding
 import pneutrack.results
 import pneutrack.sim
@@ -311,3 +314,149 @@ def test_a_file_named_like_a_builtin_is_refused_beside_it(rig: Any, tmp_path: Pa
     f.write_text(load_scenario("fig7a").to_toml())
     with pytest.raises(ScenarioError, match="'fig7a' is given twice"):
         plan(rig, scenarios=["fig7a", str(f)], controllers=["p"])
+
+
+# --- The overwrite rule of --out (docs/reproduce.md) -------------------------------------
+
+TINY = ["--scenarios", "fig10b", "--duration", "0.05", "--jobs", "1"]
+"""The smallest reproduction: one scenario, 50 samples, in this process."""
+
+
+@pytest.fixture
+def fast_figures(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Figures built as usual but not rasterized (most of a tiny reproduction's time)."""
+    from pneutrack.report import figures
+
+    def render(fig: Any, formats: Any = ("png", "svg")) -> dict[str, bytes]:
+        return {f: b"not rendered" for f in formats}
+
+    monkeypatch.setattr(figures, "render", render)
+
+
+def _bytes(root: Path) -> dict[str, bytes | None]:
+    """Every entry under ``root``: a file's bytes, None for a directory."""
+    return {
+        str(p.relative_to(root)): (p.read_bytes() if p.is_file() else None)
+        for p in sorted(root.rglob("*"))
+    }
+
+
+def _tiny(out: Path, *extra: str) -> tuple[int, list[str]]:
+    argv = ["reproduce", "--out", str(out), *TINY, *extra]
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = cli.main(argv)
+    return code, err.getvalue().strip().splitlines()
+
+
+@pytest.mark.usefixtures("fast_figures")
+def test_reproduce_twice_in_a_row_replaces_the_previous_tree(tmp_path: Path) -> None:
+    """The README's command run again replaces its tree as a whole: nothing of the first
+    run is left (its second controller), no staging directory is left beside it."""
+    out = tmp_path / "pneutrack-out"
+    assert _tiny(out, "--controllers", "p,proposed")[0] == 0
+    assert (out / "fig10b" / "proposed" / "log.csv").is_file()
+    code, err = _tiny(out, "--controllers", "p", "--seed", "3")
+    assert code == 0, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pneutrack-out"]
+    assert not (out / "fig10b" / "proposed").exists()
+    assert read_json(out / "fig10b" / "p" / "manifest.json")["seed"] == 3
+    assert [r["controller"] for r in read_json(out / "metrics.json")["runs"]] == ["p"]
+
+
+def _not_ours(out: Path, kind: str) -> None:
+    """An --out the reproduction may not replace."""
+    if kind == "file":
+        out.write_text("a file\n")
+        return
+    out.mkdir()
+    if kind == "foreign-dir":
+        (out / "thesis.tex").write_text("mine\n")
+    elif kind == "foreign-metrics":  # a metrics.json, but not a reproduction's summary
+        (out / "metrics.json").write_text("{}\n")
+    else:  # a previous reproduction with a file of the user's in it
+        (out / "fig10b" / "p").mkdir(parents=True)
+        (out / "metrics.json").write_text('{"runs": [], "claims": []}\n')
+        (out / "fig10b" / "p" / "notes.txt").write_text("mine\n")
+
+
+@pytest.mark.parametrize(
+    ("kind", "needle"),
+    [
+        ("file", "is not a directory: allowed a new path, an empty directory, or a previous"),
+        ("foreign-dir", "is a non-empty directory that holds no previous reproduction"),
+        ("foreign-metrics", "is a non-empty directory that holds no previous reproduction"),
+        ("reproduction-with-notes", "(fig10b/p/notes.txt): replacing it would delete them"),
+    ],
+)
+def test_an_out_that_is_not_ours_is_refused_and_nothing_written(
+    tmp_path: Path, kind: str, needle: str
+) -> None:
+    out = tmp_path / "o"
+    _not_ours(out, kind)
+    before = _bytes(tmp_path)
+    code, err = _tiny(out, "--controllers", "p")
+    assert code == 2 and len(err) == 1, err
+    assert str(out) in err[0] and needle in err[0], err
+    assert _bytes(tmp_path) == before
+
+
+@pytest.mark.usefixtures("fast_figures")
+@pytest.mark.parametrize(
+    ("exc", "code"),
+    [(KeyboardInterrupt(), 130), (OSError(28, "No space left on device"), 2)],
+    ids=["ctrl-c", "disk-full"],
+)
+def test_a_failure_mid_run_leaves_the_previous_tree_byte_identical(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, exc: BaseException, code: int
+) -> None:
+    """Ctrl-C or a full disk in the second run: the first run's files were written in the
+    staging directory, which is removed; --out is the previous reproduction, unchanged."""
+    out = tmp_path / "o"
+    assert _tiny(out, "--controllers", "p")[0] == 0
+    before = _bytes(tmp_path)
+    real = pneutrack.reproduce.execution.execute
+    calls: list[str] = []
+
+    def failing(spec: Any, *a: Any) -> Any:
+        calls.append(spec.key)
+        if len(calls) == 2:
+            raise exc
+        return real(spec, *a)
+
+    monkeypatch.setattr(pneutrack.reproduce.execution, "execute", failing)
+    got, err = _tiny(out, "--controllers", "p,proposed")
+    assert got == code and len(calls) == 2, err
+    assert _bytes(tmp_path) == before
+
+
+@pytest.mark.usefixtures("fast_figures")
+def test_a_failed_first_reproduction_leaves_no_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def failing(*a: Any) -> Any:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(pneutrack.reproduce.execution, "execute", failing)
+    code, err = _tiny(tmp_path / "new" / "o", "--controllers", "p")
+    assert code == 2 and "No space left on device" in err[-1]
+    assert list(tmp_path.iterdir()) == []  # neither the staging directory nor its parent
+
+
+@pytest.mark.usefixtures("fast_figures")
+def test_an_out_changed_during_the_run_is_not_replaced(tmp_path: Path) -> None:
+    """A file put into --out while the reproduction runs is not deleted by the swap: the
+    error names the staging directory, which holds the new, complete tree."""
+    out = tmp_path / "o"
+    out.mkdir()
+
+    def meddle(*a: Any) -> None:
+        (out / "notes.txt").write_text("written meanwhile\n")
+
+    with pytest.raises(ParameterError, match="the new reproduction is complete in") as info:
+        reproduce(out, scenarios=["fig10b"], controllers=["p"], duration=0.05, jobs=1,
+                  progress=meddle)  # fmt: skip
+    assert _bytes(out) == {"notes.txt": b"written meanwhile\n"}
+    (stage,) = [p for p in tmp_path.iterdir() if p != out]
+    assert stage.name.startswith("o.staging-") and str(stage) in str(info.value)
+    assert (stage / "metrics.json").is_file() and (stage / "fig10b" / "p" / "log.csv").is_file()

@@ -137,17 +137,17 @@ def load_rig_args(args: argparse.Namespace) -> RigParams:
 RUN_MARKERS = ("manifest.json", "log.csv")
 
 
-def _directory(text: str) -> str:
+def non_empty_path(text: str) -> str:
     """argparse type: a non-empty path (an empty --out would write into the current one)."""
     if not text.strip():
-        raise argparse.ArgumentTypeError("an empty path: name the run directory")
+        raise argparse.ArgumentTypeError("an empty path: name the directory to write")
     return text
 
 
 def add_out(p: argparse.ArgumentParser) -> None:
     """``--out DIR`` and ``--force`` of the commands that write one run directory."""
     p.add_argument(
-        "--out", required=True, type=_directory, metavar="DIR", help="run directory to write"
+        "--out", required=True, type=non_empty_path, metavar="DIR", help="run directory to write"
     )
     p.add_argument(
         "--force",

@@ -9,6 +9,7 @@ from pneutrack.commands._common import (
     add_plant,
     add_rig,
     load_rig_args,
+    non_empty_path,
     non_negative_int,
     positive_float,
     positive_int,
@@ -30,8 +31,11 @@ def _names(text: str) -> list[str]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--out", metavar="DIR", default="pneutrack-out",
-        help="output directory (default ./pneutrack-out; existing runs are overwritten)",
+        "--out", metavar="DIR", default="pneutrack-out", type=non_empty_path,
+        help="output directory (default ./pneutrack-out): a new path, an empty directory, or "
+        "a previous reproduction, which is replaced only once the new one has succeeded (it "
+        "is built beside --out and swapped in); any other directory is refused and there is "
+        "no --force, so no file of yours is ever deleted",
     )  # fmt: skip
     add_rig(p)
     add_plant(p)
@@ -67,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
 
     from pneutrack.report.markdown import text_summary
     from pneutrack.reproduce import RunOutcome, default_jobs, plan, reproduce
+    from pneutrack.reproduce.output import check_out
 
     rig = load_rig_args(args)
     jobs = args.jobs if args.jobs is not None else default_jobs()
@@ -96,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
             duration=args.duration,
         )  # fmt: skip
     )
+    check_out(args.out)  # and refuse an --out it may not replace, before writing anything
     print(
         f"pneutrack reproduce: {n} runs, plant {args.plant!r}, {jobs} worker(s) -> {args.out}",
         file=sys.stderr,

@@ -25,6 +25,8 @@ The modules, by role:
   (:func:`summarize`), claims included;
 * :mod:`~pneutrack.reproduce.rebuilding`: figures, summary and report from an existing tree
   (:func:`rebuild`), without simulating.
+* :mod:`~pneutrack.reproduce.output`: which ``OUT`` a reproduction may replace, and the
+  staging directory beside it that is swapped in only once the whole reproduction succeeded.
 
 Every run uses the same noise seed, so the controllers are compared on the same sensor
 noise sequence. Nothing here plots: figures come from :mod:`pneutrack.report.figures`,

@@ -23,6 +23,7 @@ from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.metrics import run_metrics
 from pneutrack.params import RigParams
 from pneutrack.report.summary import ReproduceSummary, RunRecord, controller_order
+from pneutrack.reproduce.output import staged
 from pneutrack.reproduce.planning import RunSpec, plan
 from pneutrack.reproduce.summary import StepResponses, linear_loops, step_responses, summarize
 from pneutrack.results import SimResult, save_run, write_json
@@ -62,7 +63,7 @@ class RunOutcome:
     record : RunRecord
         The run's metrics and scenario (its ``metrics.json`` is ``record.to_dict()``).
     path : str
-        The run directory.
+        The run directory (inside the staging directory while the reproduction runs).
     seconds : float
         Wall time of the worker [s].
     result : SimResult
@@ -275,7 +276,9 @@ def reproduce(
     Parameters
     ----------
     out : path
-        Output directory (created; existing run directories are overwritten).
+        Output directory: a new path, an empty directory or a previous reproduction,
+        which is replaced only once the whole reproduction has succeeded (built beside it
+        and swapped in: :mod:`pneutrack.reproduce.output`).
     rig : RigParams, optional
         Default Table 1 and the documented assumptions.
     plant : {'rig', 'paper'}
@@ -296,6 +299,12 @@ def reproduce(
     -------
     ReproduceSummary
         What ``OUT/metrics.json`` holds (:func:`~pneutrack.reproduce.summary.summarize`).
+
+    Raises
+    ------
+    ParameterError
+        ``out`` may not be replaced (:func:`~pneutrack.reproduce.output.check_out`),
+        before anything is written. A run that fails leaves ``out`` as it was.
     """
     rig = rig if rig is not None else RigParams()
     if jobs < 1:
@@ -304,8 +313,21 @@ def reproduce(
         rig, scenarios=scenarios, controllers=controllers, plant=plant, seed=seed,
         duration=duration, extras=extras,
     )  # fmt: skip
-    outp = Path(out)
-    outp.mkdir(parents=True, exist_ok=True)
+    with staged(out) as outp:
+        return _run_all(outp, rig, specs, plant, jobs, command, progress, svg)
+
+
+def _run_all(
+    outp: Path,
+    rig: RigParams,
+    specs: Sequence[RunSpec],
+    plant: str,
+    jobs: int,
+    command: Sequence[str] | None,
+    progress: Progress | None,
+    svg: bool,
+) -> ReproduceSummary:
+    """Every run, figure and summary file of :func:`reproduce`, written under ``outp``."""
     cmd = list(command) if command is not None else None
     n_jobs = min(jobs, len(specs))
     if n_jobs > 1:
