@@ -460,3 +460,34 @@ def test_an_out_changed_during_the_run_is_not_replaced(tmp_path: Path) -> None:
     (stage,) = [p for p in tmp_path.iterdir() if p != out]
     assert stage.name.startswith("o.staging-") and str(stage) in str(info.value)
     assert (stage / "metrics.json").is_file() and (stage / "fig10b" / "p" / "log.csv").is_file()
+
+
+def _drop_column(log: Path, column: str) -> None:
+    rows = [line.split(",") for line in log.read_text().splitlines()]
+    j = rows[0].index(column)
+    log.write_text("".join(",".join(r[:j] + r[j + 1 :]) + "\n" for r in rows))
+
+
+@pytest.mark.parametrize(
+    ("flags", "run", "column"),
+    [(["--recompute"], "fig7a/p", "u_a"), ([], "fig8a/proposed", "x")],
+    ids=["metrics-recomputed", "step-responses"],
+)
+def test_rebuild_from_a_log_without_a_column_is_one_line(
+    small: tuple[Path, list[tuple[int, int, str]]],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    flags: list[str],
+    run: str,
+    column: str,
+) -> None:
+    """As for a single run's report: the file and the missing column, not a KeyError
+    (recomputing the metrics reads u_a; the transient invariance reads x)."""
+    copy = tmp_path / "copy"
+    shutil.copytree(small[0], copy)
+    log = copy / run / "log.csv"
+    _drop_column(log, column)
+    assert cli.main(["report", str(copy), "--no-figures", "--jobs", "1", *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert f"log {str(log)!r}: header has no {column!r} column" in err[0], err

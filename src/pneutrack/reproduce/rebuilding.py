@@ -5,6 +5,9 @@ Each run directory's ``metrics.json`` and ``scenario.toml`` give its
 missing) the metrics are recomputed from ``log.csv``. A run's log is read at most once, in
 the worker that recomputes its metrics, draws its figure and computes its step responses;
 without figures and recomputation only the logs the transient invariance needs are read.
+Every log is read with the columns check of a single run's report
+(:data:`pneutrack.results.LOG_REQUIRED`): a log without one of them is a one-line error
+naming the file and the column.
 
 Trees written before scenarios carried their ``[paper]`` metadata (``compare_with``) and
 ``derived_from``: a builtin scenario's file gets the builtin's metadata when its figure and
@@ -33,7 +36,7 @@ from pneutrack.reproduce.execution import (
 )
 from pneutrack.reproduce.planning import RunSpec
 from pneutrack.reproduce.summary import StepResponses, step_responses, summarize
-from pneutrack.results import SimResult, read_json, read_log_csv, write_json
+from pneutrack.results import LOG_REQUIRED, SimResult, read_json, read_log_csv, write_json
 from pneutrack.scenarios import SCENARIOS, Scenario, load_scenario
 
 __all__ = ["rebuild", "find_runs"]
@@ -103,7 +106,7 @@ class _Loaded:
 def _load_run(s: _Stored, status: str, figures: bool, svg: bool = False) -> _Loaded:
     """Worker: read the log once; recompute the metrics if needed, draw the figure."""
     t0 = time.perf_counter()
-    res = read_log_csv(s.dir / "log.csv", meta={"status": status})
+    res = read_log_csv(s.dir / "log.csv", meta={"status": status}, require=LOG_REQUIRED)
     record = s.record
     if record is None:
         record = record_of(res, s.spec, load_rig(s.dir / "rig.toml"))
@@ -156,7 +159,9 @@ def rebuild(
     def responses(r: RunRecord) -> StepResponses:
         if r.key in loaded:
             return loaded[r.key].responses
-        res = read_log_csv(outp / r.key / "log.csv", meta={"status": r.status})
+        res = read_log_csv(
+            outp / r.key / "log.csv", meta={"status": r.status}, require=LOG_REQUIRED
+        )
         return step_responses(res, r.metrics.steps)
 
     summary = summarize(records, rig, responses)
