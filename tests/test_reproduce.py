@@ -65,6 +65,19 @@ def test_plan_refuses_unknown_names(rig: Any) -> None:
         plan(rig, controllers=["pid"])
 
 
+def test_plan_refuses_a_controller_given_twice(rig: Any) -> None:
+    """`--controllers p,p` ran fig10b/p twice into one run directory and listed it twice."""
+    with pytest.raises(ParameterError, match="controller 'p' is given twice"):
+        plan(rig, scenarios=["fig10b"], controllers=["p", "proposed", "p"])
+
+
+def test_plan_checks_a_scenario_as_cut_to_duration(rig: Any) -> None:
+    """A --duration too long for memory was refused only when the first run started,
+    after the announcement line (two lines on stderr for exit 2)."""
+    with pytest.raises(ScenarioError, match="allowed up to 4000000 samples"):
+        plan(rig, scenarios=["fig10b"], controllers=["p"], duration=1e9)
+
+
 def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
     out, _ = small
     runs = ["fig7a/p", "fig7a/proposed", "fig8a/p", "fig8a/proposed", "fig7a-F-only/p",
@@ -491,3 +504,26 @@ def test_rebuild_from_a_log_without_a_column_is_one_line(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
     assert f"log {str(log)!r}: header has no {column!r} column" in err[0], err
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--K-PF", "1", "--K-PX", "200"], "departs from the continuous loop"),
+        (["--duration", "1e9"], "allowed up to 4000000 samples"),
+        (["--controllers", "p,p"], "controller 'p' is given twice"),
+    ],
+    ids=["design", "duration", "controller-twice"],
+)
+def test_a_reproduction_that_cannot_run_is_refused_before_it_is_announced(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], needle: str
+) -> None:
+    """Found by tests/test_fuzz_cli.py: a design the sampling period cannot hold and a
+    duration too long for memory were refused only once the runs had started, after the
+    'N runs' line, so exit 2 came with two lines on stderr."""
+    argv = ["reproduce", "--out", str(tmp_path / "o"), "--scenarios", "fig10b",
+            "--controllers", "p", "--jobs", "1", "--duration", "0.02", *extra]  # fmt: skip
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    assert list(tmp_path.iterdir()) == []

@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from pneutrack.report.markdown import text_summary
-    from pneutrack.reproduce import RunOutcome, default_jobs, plan, reproduce
+    from pneutrack.reproduce import RunOutcome, default_jobs, plan, prepare, reproduce
     from pneutrack.reproduce.output import check_out
 
     rig = load_rig_args(args)
@@ -90,18 +90,19 @@ def run(args: argparse.Namespace) -> int:
             flush=True,
         )
 
-    # Refuse unknown scenarios or controllers before announcing anything.
-    n = len(
-        plan(
-            rig,
-            scenarios=args.scenarios,
-            controllers=args.controllers,
-            plant=args.plant,
-            seed=args.seed,
-            duration=args.duration,
-        )  # fmt: skip
-    )
-    check_out(args.out)  # and refuse an --out it may not replace, before writing anything
+    # Refuse unknown scenarios or controllers, a design that cannot be run and an --out that
+    # may not be replaced before announcing (or writing) anything.
+    specs = plan(
+        rig,
+        scenarios=args.scenarios,
+        controllers=args.controllers,
+        plant=args.plant,
+        seed=args.seed,
+        duration=args.duration,
+    )  # fmt: skip
+    prepare(rig, specs)
+    check_out(args.out)
+    n = len(specs)
     print(
         f"pneutrack reproduce: {n} runs, plant {args.plant!r}, {jobs} worker(s) -> {args.out}",
         file=sys.stderr,

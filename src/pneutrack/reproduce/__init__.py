@@ -41,6 +41,7 @@ from pneutrack.reproduce.execution import (
     RunOutcome,
     default_jobs,
     execute,
+    prepare,
     reproduce,
 )
 from pneutrack.reproduce.planning import (
@@ -63,6 +64,7 @@ __all__ = [
     "RunOutcome",
     "plan",
     "interaction_scenarios",
+    "prepare",
     "execute",
     "reproduce",
     "rebuild",

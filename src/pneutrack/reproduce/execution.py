@@ -37,6 +37,7 @@ __all__ = [
     "Progress",
     "RunOutcome",
     "record_of",
+    "prepare",
     "execute",
     "reproduce",
     "default_jobs",
@@ -97,6 +98,49 @@ def record_of(result: SimResult, spec: RunSpec, rig: RigParams) -> RunRecord:
     return RunRecord(m, spec.scenario, spec.group, spec.variant)
 
 
+def _plant(rig: RigParams, spec: RunSpec) -> Plant:
+    """The run's plant, built once per process."""
+    from pneutrack.plant import make_plant
+
+    key = (rig, spec.plant, spec.viscous_only)
+    plant = _PLANTS.get(key)
+    if plant is None:
+        plant = make_plant(rig, spec.plant)
+        if spec.viscous_only:
+            plant = plant.with_viscous_friction_only()
+        _PLANTS[key] = plant
+    return plant
+
+
+def _controller(rig: RigParams, spec: RunSpec) -> StateSpaceController:
+    """The run's controller (designed, discretized and checked), built once per process."""
+    from pneutrack.discrete import build_controller
+
+    key = (rig, spec.controller, spec.anti_windup)
+    ctrl = _CONTROLLERS.get(key)
+    if ctrl is None:
+        ctrl = build_controller(rig, spec.controller, anti_windup=spec.anti_windup)
+        _CONTROLLERS[key] = ctrl
+    return ctrl
+
+
+def prepare(rig: RigParams, specs: Sequence[RunSpec]) -> None:
+    """Build every plant and controller the runs need, in this process, before any run.
+
+    A rig or design that cannot give one (e.g. a loop the sampling period cannot hold) is
+    refused here, before anything is written or announced; the workers forked afterwards
+    inherit what was built.
+
+    Raises
+    ------
+    PneutrackError
+        From :func:`pneutrack.plant.make_plant` or :func:`pneutrack.discrete.build_controller`.
+    """
+    for spec in specs:
+        _plant(rig, spec)
+        _controller(rig, spec)
+
+
 def execute(
     spec: RunSpec,
     rig: RigParams,
@@ -109,23 +153,10 @@ def execute(
 
     A diverged run keeps its partial log; its metrics carry the divergence as ``status``.
     """
-    from pneutrack.discrete import build_controller
-    from pneutrack.plant import make_plant
     from pneutrack.sim import simulate
 
     t0 = time.perf_counter()
-    pkey = (rig, spec.plant, spec.viscous_only)
-    plant = _PLANTS.get(pkey)
-    if plant is None:
-        plant = make_plant(rig, spec.plant)
-        if spec.viscous_only:
-            plant = plant.with_viscous_friction_only()
-        _PLANTS[pkey] = plant
-    ckey = (rig, spec.controller, spec.anti_windup)
-    ctrl = _CONTROLLERS.get(ckey)
-    if ctrl is None:
-        ctrl = build_controller(rig, spec.controller, anti_windup=spec.anti_windup)
-        _CONTROLLERS[ckey] = ctrl
+    plant, ctrl = _plant(rig, spec), _controller(rig, spec)
     refs = spec.scenario.references(rig)
     try:
         result = simulate(plant, ctrl, refs, seed=spec.seed)
@@ -313,6 +344,7 @@ def reproduce(
         rig, scenarios=scenarios, controllers=controllers, plant=plant, seed=seed,
         duration=duration, extras=extras,
     )  # fmt: skip
+    prepare(rig, specs)
     with staged(out) as outp:
         return _run_all(outp, rig, specs, plant, jobs, command, progress, svg)
 

@@ -150,21 +150,26 @@ def plan(
     Raises
     ------
     ScenarioError, ParameterError
-        Unknown scenario, controller or plant; two scenarios with one name.
+        Unknown scenario, controller or plant; a controller given twice; two scenarios
+        with one name; a scenario the rig cannot run (as cut to ``duration``).
     """
     if plant not in ("rig", "paper"):
         raise ParameterError(f"plant {plant!r}: allowed rig, paper")
     names = list(SCENARIOS if scenarios is None else scenarios)
     ctrls = list(CONTROLLERS if controllers is None else controllers)
-    for c in ctrls:
+    for i, c in enumerate(ctrls):
         if c not in CONTROLLERS:
             raise ParameterError(f"unknown controller {c!r}: allowed {', '.join(CONTROLLERS)}")
+        if c in ctrls[:i]:  # its runs would share their run directories and be counted twice
+            raise ParameterError(f"controller {c!r} is given twice: give each once")
     if not names or not ctrls:
         raise ParameterError("nothing to run: give at least one scenario and one controller")
     loaded = []
     for n in names:
-        sc = load_scenario(n, rig)
-        loaded.append(sc.with_duration(duration) if duration is not None else sc)
+        sc = load_scenario(n)
+        sc = sc.with_duration(duration) if duration is not None else sc
+        sc.check(rig)  # as cut: its length and its references, before any run starts
+        loaded.append(sc)
     specs = [RunSpec(sc, c, plant, seed) for sc in loaded for c in ctrls]
     by_name = {sc.name: sc for sc in loaded}
     if extras and INTERACTION_BASE in by_name:
