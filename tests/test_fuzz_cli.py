@@ -277,6 +277,8 @@ def check_contract(
         assert code in (0, 2), context
         assert expect is None or code == expect, context
         if code != 2:
+            # reproduce swaps its staging directory in: none is left beside --out
+            assert not [k for k in after if ".staging-" in k or ".old-" in k], context
             return
         new = sorted(set(after) - set(before))
         changed = sorted(k for k in before if k in after and after[k] != before[k])
@@ -555,3 +557,118 @@ def test_listing_sees_writes() -> None:
         before = _listing(root)
         (root / "x").write_text("1")
         assert _listing(root) != before
+
+
+# ---------------------------------------------------------------------------------------
+# reproduce: its flags and what --out may be (docs/reproduce.md)
+
+
+def _stub_save(fig: Any, stem: str | Path, *, svg: bool = False) -> dict[str, Path]:
+    from pneutrack.results import atomic_write_bytes
+
+    stem = Path(stem)
+    fmts = ("png", "svg") if svg else ("png",)
+    return {f: atomic_write_bytes(stem.with_suffix(f".{f}"), b"not drawn") for f in fmts}
+
+
+def _without_drawing(mp: pytest.MonkeyPatch) -> None:
+    """Figures neither built nor drawn (most of a tiny reproduction's time), files written:
+    the flags reach the figures only through the logs, which the figure tests cover."""
+    from pneutrack.report import figures
+
+    for name in ("run_figure", "overlay_figure", "controller_figure", "decoupling_figure"):
+        mp.setattr(figures, name, lambda *a, **k: None)
+    mp.setattr(figures, "save", _stub_save)
+
+
+OUT_KINDS = ("new",) * 6 + ("empty", "previous", "file", "foreign", "cwd", "parent", "blank")
+
+
+def _out_setup(kind: str) -> Callable[[Path], None]:
+    def setup(root: Path) -> None:
+        out = root / "out"
+        if kind == "file":
+            out.write_text("mine\n")
+        elif kind == "empty":
+            out.mkdir()
+        elif kind == "foreign":
+            out.mkdir()
+            (out / "thesis.tex").write_text("mine\n")
+        elif kind == "previous":  # what an earlier reproduction left (summary, a run)
+            (out / "fig9a" / "p").mkdir(parents=True)
+            (out / "metrics.json").write_text('{"runs": [], "claims": []}\n')
+            (out / "fig9a" / "p" / "log.csv").write_text("t\n0.0\n")
+
+    return setup
+
+
+reproduce_scenarios = st.sampled_from(
+    ("fig10b",) * 10 + ("fig9a", "fig9a,fig10b", "fig10b,fig10b", "nope", ",", "sc.toml")
+)
+reproduce_controllers = st.sampled_from(
+    ("p",) * 10 + ("proposed", "noninteracting", "p,proposed", "p,p", "pid", ",")
+)
+
+
+@st.composite
+def reproduce_case(
+    draw: st.DrawFn,
+) -> tuple[dict[str, bytes], list[str], Callable[[Path], None], int | None]:
+    files: dict[str, bytes] = {}
+    argv = ["reproduce"]
+    roll = draw(st.integers(0, 9))
+    if roll < 2:
+        files["rig.toml"] = draw(plausible_rig())
+        argv.append("--rig=rig.toml")
+    elif roll == 2:
+        files["rig.toml"] = draw(rig_file_text())
+        argv.append("--rig=rig.toml")
+    elif roll == 3:
+        argv.append("--rig=missing.toml")
+    scenarios = draw(reproduce_scenarios)
+    if "sc.toml" in scenarios:
+        files["sc.toml"] = draw(scenario_file_text())
+    argv += [f"--scenarios={scenarios}", f"--controllers={draw(reproduce_controllers)}"]
+    argv += design_flags(draw) + flag(draw, "--plant", st.sampled_from(("rig", "paper", "x")), 3)
+    argv += flag(draw, "--seed", number("0", "7", "4294967296"), 4)
+    argv += flag(draw, "--jobs", st.sampled_from(("1",) * 4 + ("0", "-1", "x", "")), 4) or [
+        "--jobs=1"  # no worker processes forked from the test process
+    ]
+    argv += [f"--duration={draw(number('0.02', '0.05'))}"] + switch(draw, "--svg", 4)
+    kind = draw(st.sampled_from(OUT_KINDS))
+    out = {"cwd": ".", "parent": "..", "blank": ""}.get(kind, "out")
+    argv.append(f"--out={out}")
+    return files, argv, _out_setup(kind), None
+
+
+@settings(SETTINGS, max_examples=80)
+@given(reproduce_case())
+def test_fuzz_reproduce(
+    case: tuple[dict[str, bytes], list[str], Callable[[Path], None], int | None],
+) -> None:
+    with pytest.MonkeyPatch.context() as mp:
+        _without_drawing(mp)
+        check_contract(*case)
+
+
+@st.composite
+def reproduce_out_case(
+    draw: st.DrawFn,
+) -> tuple[dict[str, bytes], list[str], Callable[[Path], None], int | None]:
+    """Only --out varies, the rest is a valid tiny reproduction: every kind of --out is
+    reached, and whether it is refused is known."""
+    kind = draw(st.sampled_from(sorted(set(OUT_KINDS))))
+    out = {"cwd": ".", "parent": "..", "blank": ""}.get(kind, "out")
+    argv = ["reproduce", "--scenarios=fig10b", "--controllers=p", "--duration=0.02", "--jobs=1"]
+    argv += switch(draw, "--svg", 2) + [f"--out={out}"]
+    return {}, argv, _out_setup(kind), 0 if kind in ("new", "empty", "previous") else 2
+
+
+@settings(SETTINGS, max_examples=20)
+@given(reproduce_out_case())
+def test_fuzz_reproduce_out(
+    case: tuple[dict[str, bytes], list[str], Callable[[Path], None], int | None],
+) -> None:
+    with pytest.MonkeyPatch.context() as mp:
+        _without_drawing(mp)
+        check_contract(*case)
