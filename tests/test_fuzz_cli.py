@@ -672,3 +672,124 @@ def test_fuzz_reproduce_out(
     with pytest.MonkeyPatch.context() as mp:
         _without_drawing(mp)
         check_contract(*case)
+
+
+# ---------------------------------------------------------------------------------------
+# rig-server: argument parsing and validation, never left serving
+
+GOOD_KEY = b"00112233445566778899aabbccddeeff\n"
+KEY_FILES = {
+    "good": (GOOD_KEY, 0o600),
+    "readable": (GOOD_KEY, 0o644),
+    "short": (b"0011223344\n", 0o600),
+    "not-hex": (b"zz" * 20 + b"\n", 0o600),
+    "binary": (b"\xff\xfe" * 20, 0o600),
+}
+
+
+@st.composite
+def rig_server_case(draw: st.DrawFn) -> tuple[dict[str, bytes], list[str], Callable[[Path], None]]:
+    files: dict[str, bytes] = {}
+    argv = ["rig-server"]
+    roll = draw(st.integers(0, 9))
+    if roll < 2:
+        files["rig.toml"] = draw(plausible_rig())
+        argv.append("--rig=rig.toml")
+    elif roll == 2:
+        files["rig.toml"] = draw(rig_file_text())
+        argv.append("--rig=rig.toml")
+    elif roll == 3:
+        argv.append("--rig=missing.toml")
+    # IP literals and /etc/hosts names only: no name is sent to a resolver
+    hosts = ("127.0.0.1",) * 4 + ("localhost", "::1", "0.0.0.0", "192.0.2.1", "")
+    argv += flag(draw, "--host", st.sampled_from(hosts), 2)
+    key = draw(st.sampled_from((None,) * 3 + (*sorted(KEY_FILES), "missing", "dir")))
+    if key is not None:
+        argv.append(
+            {"missing": "--key-file=nokey", "dir": "--key-file=."}.get(key, "--key-file=key")
+        )
+    argv += flag(draw, "--port", st.sampled_from(("0",) * 4 + ("65536", "-1", "x", "")), 3)
+    argv += flag(draw, "--seed", number("0", "7", "4294967296"), 4)
+    argv += flag(draw, "--watchdog-ms", number("20", "5", "1000", "1000.5"), 3)
+    argv += flag(draw, "--n-samples", number("2", "10", "1000", "3600001"), 2)
+    argv += flag(draw, "--rt-priority", st.sampled_from(("0", "5", "99", "100", "-1", "x")), 3)
+    argv += switch(draw, "--no-truth", 4)
+
+    def setup(root: Path) -> None:
+        if key in KEY_FILES:
+            data, mode = KEY_FILES[key]
+            (root / "key").write_bytes(data)
+            (root / "key").chmod(mode)
+
+    return files, argv, setup
+
+
+def _serve_once(self: Any, on_ready: Callable[[tuple[str, int]], None] | None = None) -> None:
+    if on_ready is not None:
+        on_ready(self.address)
+
+
+@contextlib.contextmanager
+def _rig_server_in_process() -> Any:
+    """``rig-server`` run by ``main``: serve_forever returns once ready; SCHED_FIFO is
+    recorded, never asked for the test process; $PNEUTRACK_RIG_KEY is unset; the SIGTERM
+    handler the command installs is put back. Yields the priorities asked for."""
+    import signal
+
+    from pneutrack.rig import clock, udp_server
+    from pneutrack.rig.protocol import KEY_ENV
+
+    asked: list[int] = []
+
+    def priority(n: int) -> str:
+        asked.append(n)
+        return f"SCHED_FIFO {n} (not asked: test)"
+
+    term = signal.getsignal(signal.SIGTERM)
+    try:
+        with pytest.MonkeyPatch.context() as mp:
+            mp.delenv(KEY_ENV, raising=False)
+            mp.setattr(udp_server.RigServer, "serve_forever", _serve_once)
+            mp.setattr(clock, "request_realtime_priority", priority)
+            yield asked
+    finally:
+        signal.signal(signal.SIGTERM, term)
+
+
+@settings(SETTINGS, max_examples=80)
+@given(rig_server_case())
+def test_fuzz_rig_server(case: tuple[dict[str, bytes], list[str], Callable[[Path], None]]) -> None:
+    """A valid command line binds, says it listens and stops at once; never left serving."""
+    with _rig_server_in_process():
+        check_contract(*case)
+
+
+@pytest.mark.parametrize(
+    ("argv", "key", "needle"),
+    [
+        (["--rt-priority=5", "--key-file=nokey"], None, "--key-file nokey: No such file"),
+        (["--rt-priority=5", "--rig=nope.toml"], None, "rig file 'nope.toml' not found"),
+        (
+            ["--host=192.0.2.1", "--key-file=key"],
+            GOOD_KEY,
+            "--host 192.0.2.1 --port 0: cannot bind",
+        ),
+        (["--host=::1"], None, "--host ::1 --port 0: cannot bind"),
+    ],
+    ids=["priority-then-key", "priority-then-rig", "warning-then-bind", "ipv6"],
+)
+def test_rig_server_refuses_before_any_notice(
+    tmp_path: Path, argv: list[str], key: bytes | None, needle: str
+) -> None:
+    """Found by test_fuzz_rig_server: SCHED_FIFO was asked for and announced, and the
+    beyond-loopback WARNING printed, before the key, the rig and the bind were checked, so
+    exit 2 came with two lines on stderr; a failed bind left its socket open and did not
+    name --host."""
+    if key is not None:
+        (tmp_path / "key").write_bytes(key)
+        (tmp_path / "key").chmod(0o600)
+    with _rig_server_in_process() as asked, contextlib.chdir(tmp_path):
+        code, err = call(["rig-server", *argv])
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and needle in lines[0], err
+    assert asked == []

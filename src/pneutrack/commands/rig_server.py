@@ -106,38 +106,45 @@ def run(args: argparse.Namespace) -> int:
     from pneutrack.rig.protocol import load_key
     from pneutrack.rig.udp_server import RigServer
 
+    # Everything that can refuse the command line comes first, so that a refusal is the
+    # only line on stderr (besides rig warnings); the notices follow once the socket is bound.
+    if args.rt_priority > 99:
+        raise ParameterError(f"--rt-priority {args.rt_priority}: allowed 1..99")
+    key = load_key(args.key_file)
+    loopback = _is_loopback(args.host)
+    if not loopback and key is None:
+        raise ParameterError(
+            f"--host {args.host}: not a loopback address; binding beyond loopback needs "
+            "a key (--key-file PATH or $PNEUTRACK_RIG_KEY; docs/udp-protocol.md)"
+        )
+    rig = load_rig_args(args)
+    plant = make_plant(rig, "rig")
+    try:
+        server = RigServer(
+            plant,
+            args.host,
+            args.port,
+            seed=args.seed,
+            watchdog=args.watchdog_ms * 1e-3,
+            n_samples=max(args.n_samples, 2),
+            send_truth=not args.no_truth,
+            key=key or b"",
+        )
+    except OSError as exc:  # the bind: an address of another family or host, a port in use
+        raise ParameterError(
+            f"--host {args.host} --port {args.port}: cannot bind: {exc.strerror or exc}"
+        ) from None
     if args.rt_priority:
-        if args.rt_priority > 99:
-            raise ParameterError(f"--rt-priority {args.rt_priority}: allowed 1..99")
         print(
             f"pneutrack rig-server: {request_realtime_priority(args.rt_priority)}", file=sys.stderr
         )
-
-    key = load_key(args.key_file)
-    if not _is_loopback(args.host):
-        if key is None:
-            raise ParameterError(
-                f"--host {args.host}: not a loopback address; binding beyond loopback needs "
-                "a key (--key-file PATH or $PNEUTRACK_RIG_KEY; docs/udp-protocol.md)"
-            )
+    if not loopback:
         print(
             f"pneutrack rig-server: WARNING: serving on {args.host}: frames are authenticated "
             "but not encrypted (anyone on the network can read the rig's state), and a flood "
             "of datagrams can still starve the session (docs/udp-protocol.md)",
             file=sys.stderr,
         )
-    rig = load_rig_args(args)
-    plant = make_plant(rig, "rig")
-    server = RigServer(
-        plant,
-        args.host,
-        args.port,
-        seed=args.seed,
-        watchdog=args.watchdog_ms * 1e-3,
-        n_samples=max(args.n_samples, 2),
-        send_truth=not args.no_truth,
-        key=key or b"",
-    )
 
     def _term(signum: int, frame: object) -> None:
         server.stop()

@@ -119,17 +119,21 @@ class RigServer:
         self.signature = rig_signature(plant.rig)
         self.clock = clock
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((host, port))
-        self.address: tuple[str, int] = self.sock.getsockname()
-        c = self.cal.centre_counts
-        self.s = _ServerState(held=(c, c))
-        self._stop = threading.Event()
-        # Warm up: the first plant step loads (or compiles) numba code, which can take
-        # seconds; do it before the first client is waiting on a 20 ms watchdog.
-        self.vrig.read()
-        self.vrig.true_outputs()
-        self.vrig.write((c, c))
-        self.vrig.reset()
+        try:  # a bind or warm-up that fails closes the socket (no descriptor left behind)
+            self.sock.bind((host, port))
+            self.address: tuple[str, int] = self.sock.getsockname()
+            c = self.cal.centre_counts
+            self.s = _ServerState(held=(c, c))
+            self._stop = threading.Event()
+            # Warm up: the first plant step loads (or compiles) numba code, which can take
+            # seconds; do it before the first client is waiting on a 20 ms watchdog.
+            self.vrig.read()
+            self.vrig.true_outputs()
+            self.vrig.write((c, c))
+            self.vrig.reset()
+        except BaseException:
+            self.sock.close()
+            raise
 
     # --- state ---------------------------------------------------------------------------
     @property
