@@ -369,6 +369,9 @@ def test_reproduce_twice_in_a_row_replaces_the_previous_tree(tmp_path: Path) -> 
     out = tmp_path / "pneutrack-out"
     assert _tiny(out, "--controllers", "p,proposed")[0] == 0
     assert (out / "fig10b" / "proposed" / "log.csv").is_file()
+    # what `pneutrack report` writes into a run directory is a reproduction's file too
+    assert cli.main(["report", str(out / "fig10b" / "p"), "--no-figures"]) == 0
+    assert (out / "fig10b" / "p" / "report.html").is_file()
     code, err = _tiny(out, "--controllers", "p", "--seed", "3")
     assert code == 0, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["pneutrack-out"]

@@ -43,6 +43,7 @@ _SCENARIO_FILES = frozenset(
 _RUN_FILES = frozenset(
     {"rig.toml", "scenario.toml", "controller.json", "log.csv", "manifest.json", "metrics.json"}
     | {f"figure.{ext}" for ext in _FIGURES}
+    | {"report.html"}  # `pneutrack report OUT/<scenario>/<controller>` writes it
 )
 _SUMMARY_MAX_BYTES = 1 << 26  # a summary of 32 runs is about 200 kB
 _ALLOWED = "a new path, an empty directory, or a previous reproduction"
@@ -81,7 +82,8 @@ def foreign_files(d: Path) -> list[str]:
     A reproduction writes ``metrics.json``, ``summary.md`` and ``report.html`` at the top,
     figures (``overlay``, ``controllers``, ``decoupling``; PNG or SVG) one level down, and
     run directories (:mod:`pneutrack.results` plus ``metrics.json`` and ``figure.*``) two
-    levels down. Symbolic links and anything deeper are foreign.
+    levels down (and ``report.html``, which ``pneutrack report`` writes into a run directory).
+    Symbolic links and anything deeper are foreign.
     """
     found: list[str] = []
     levels = (_TOP_FILES, _SCENARIO_FILES, _RUN_FILES)
