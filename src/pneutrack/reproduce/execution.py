@@ -23,6 +23,7 @@ from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.metrics import run_metrics
 from pneutrack.params import RigParams
 from pneutrack.report.summary import ReproduceSummary, RunRecord, controller_order
+from pneutrack.reproduce.output import staged
 from pneutrack.reproduce.planning import RunSpec, plan
 from pneutrack.reproduce.summary import StepResponses, linear_loops, step_responses, summarize
 from pneutrack.results import SimResult, save_run, write_json
@@ -36,6 +37,7 @@ __all__ = [
     "Progress",
     "RunOutcome",
     "record_of",
+    "prepare",
     "execute",
     "reproduce",
     "default_jobs",
@@ -62,7 +64,7 @@ class RunOutcome:
     record : RunRecord
         The run's metrics and scenario (its ``metrics.json`` is ``record.to_dict()``).
     path : str
-        The run directory.
+        The run directory (inside the staging directory while the reproduction runs).
     seconds : float
         Wall time of the worker [s].
     result : SimResult
@@ -96,6 +98,49 @@ def record_of(result: SimResult, spec: RunSpec, rig: RigParams) -> RunRecord:
     return RunRecord(m, spec.scenario, spec.group, spec.variant)
 
 
+def _plant(rig: RigParams, spec: RunSpec) -> Plant:
+    """The run's plant, built once per process."""
+    from pneutrack.plant import make_plant
+
+    key = (rig, spec.plant, spec.viscous_only)
+    plant = _PLANTS.get(key)
+    if plant is None:
+        plant = make_plant(rig, spec.plant)
+        if spec.viscous_only:
+            plant = plant.with_viscous_friction_only()
+        _PLANTS[key] = plant
+    return plant
+
+
+def _controller(rig: RigParams, spec: RunSpec) -> StateSpaceController:
+    """The run's controller (designed, discretized and checked), built once per process."""
+    from pneutrack.discrete import build_controller
+
+    key = (rig, spec.controller, spec.anti_windup)
+    ctrl = _CONTROLLERS.get(key)
+    if ctrl is None:
+        ctrl = build_controller(rig, spec.controller, anti_windup=spec.anti_windup)
+        _CONTROLLERS[key] = ctrl
+    return ctrl
+
+
+def prepare(rig: RigParams, specs: Sequence[RunSpec]) -> None:
+    """Build every plant and controller the runs need, in this process, before any run.
+
+    A rig or design that cannot give one (e.g. a loop the sampling period cannot hold) is
+    refused here, before anything is written or announced; the workers forked afterwards
+    inherit what was built.
+
+    Raises
+    ------
+    PneutrackError
+        From :func:`pneutrack.plant.make_plant` or :func:`pneutrack.discrete.build_controller`.
+    """
+    for spec in specs:
+        _plant(rig, spec)
+        _controller(rig, spec)
+
+
 def execute(
     spec: RunSpec,
     rig: RigParams,
@@ -108,23 +153,10 @@ def execute(
 
     A diverged run keeps its partial log; its metrics carry the divergence as ``status``.
     """
-    from pneutrack.discrete import build_controller
-    from pneutrack.plant import make_plant
     from pneutrack.sim import simulate
 
     t0 = time.perf_counter()
-    pkey = (rig, spec.plant, spec.viscous_only)
-    plant = _PLANTS.get(pkey)
-    if plant is None:
-        plant = make_plant(rig, spec.plant)
-        if spec.viscous_only:
-            plant = plant.with_viscous_friction_only()
-        _PLANTS[pkey] = plant
-    ckey = (rig, spec.controller, spec.anti_windup)
-    ctrl = _CONTROLLERS.get(ckey)
-    if ctrl is None:
-        ctrl = build_controller(rig, spec.controller, anti_windup=spec.anti_windup)
-        _CONTROLLERS[ckey] = ctrl
+    plant, ctrl = _plant(rig, spec), _controller(rig, spec)
     refs = spec.scenario.references(rig)
     try:
         result = simulate(plant, ctrl, refs, seed=spec.seed)
@@ -275,7 +307,9 @@ def reproduce(
     Parameters
     ----------
     out : path
-        Output directory (created; existing run directories are overwritten).
+        Output directory: a new path, an empty directory or a previous reproduction,
+        which is replaced only once the whole reproduction has succeeded (built beside it
+        and swapped in: :mod:`pneutrack.reproduce.output`).
     rig : RigParams, optional
         Default Table 1 and the documented assumptions.
     plant : {'rig', 'paper'}
@@ -296,6 +330,12 @@ def reproduce(
     -------
     ReproduceSummary
         What ``OUT/metrics.json`` holds (:func:`~pneutrack.reproduce.summary.summarize`).
+
+    Raises
+    ------
+    ParameterError
+        ``out`` may not be replaced (:func:`~pneutrack.reproduce.output.check_out`),
+        before anything is written. A run that fails leaves ``out`` as it was.
     """
     rig = rig if rig is not None else RigParams()
     if jobs < 1:
@@ -304,8 +344,22 @@ def reproduce(
         rig, scenarios=scenarios, controllers=controllers, plant=plant, seed=seed,
         duration=duration, extras=extras,
     )  # fmt: skip
-    outp = Path(out)
-    outp.mkdir(parents=True, exist_ok=True)
+    prepare(rig, specs)
+    with staged(out) as outp:
+        return _run_all(outp, rig, specs, plant, jobs, command, progress, svg)
+
+
+def _run_all(
+    outp: Path,
+    rig: RigParams,
+    specs: Sequence[RunSpec],
+    plant: str,
+    jobs: int,
+    command: Sequence[str] | None,
+    progress: Progress | None,
+    svg: bool,
+) -> ReproduceSummary:
+    """Every run, figure and summary file of :func:`reproduce`, written under ``outp``."""
     cmd = list(command) if command is not None else None
     n_jobs = min(jobs, len(specs))
     if n_jobs > 1:
