@@ -250,6 +250,12 @@ def test_a_signal_during_start_up_is_not_lost(tmp_path: Path, delay: float) -> N
         if proc.poll() is None:
             proc.kill()
             proc.communicate(timeout=30)
+    if proc.returncode == -signal.SIGINT:
+        # Delivered before the interpreter reached pneutrack's first line (a loaded
+        # machine can take over 0.3 s to import numpy and the package): Python's own
+        # handler ended the process before it had touched anything.
+        assert not out.exists(), err
+        return
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err
     if (out / "manifest.json").exists():

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import errno
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -606,3 +607,25 @@ def test_a_log_that_failed_before_a_rig_fault_is_recorded_with_it(
     assert inner.held_counts == (c, c)
     log.close()
     assert len(read_log_csv(path)) == 1
+
+
+def test_a_signal_before_any_handler_of_ours_is_kept_for_the_first_stop_request() -> None:
+    """install_early: a SIGINT during start-up raises KeyboardInterrupt and is recorded; a
+    stop_on_signals entered later (the run's first line) starts with the stop requested,
+    so a KeyboardInterrupt that a library swallowed does not lose the request."""
+    import pneutrack._signals as sg
+
+    old = {s: signal.getsignal(s) for s in sg.STOP_SIGNALS}
+    sg.EARLY.clear()
+    try:
+        sg.install_early()
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)  # the handler runs at the next bytecode; never reached
+        assert sg.EARLY == ["SIGINT"]
+        with sg.stop_on_signals() as stop:
+            assert stop.requested and stop.received == ["SIGINT"]
+    finally:
+        sg.EARLY.clear()
+        for s, h in old.items():
+            signal.signal(s, h)

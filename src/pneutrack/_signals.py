@@ -11,7 +11,7 @@ import signal
 import threading
 from collections.abc import Iterator
 
-__all__ = ["STOP_SIGNALS", "StopRequest", "stop_on_signals"]
+__all__ = ["STOP_SIGNALS", "StopRequest", "stop_on_signals", "install_early", "EARLY"]
 
 STOP_SIGNALS = tuple(
     getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n)
@@ -50,6 +50,34 @@ class StopRequest:
         self.held = True
 
 
+#: Signals received before any :func:`stop_on_signals` was entered, by name, in order
+#: (recorded by the handler :func:`install_early` installs at the start of the process).
+EARLY: list[str] = []
+
+
+def _early(signum: int, frame: object) -> None:
+    EARLY.append(_name(signum))
+    raise KeyboardInterrupt
+
+
+def install_early() -> None:
+    """At the very start of the command line: SIGINT, SIGTERM and SIGHUP raise
+    KeyboardInterrupt (what SIGINT does by default) and are recorded in :data:`EARLY`.
+
+    Between the process start and ``run``'s first line the package and the command
+    modules load (about 0.2 s, longer on a loaded machine). A KeyboardInterrupt raised
+    there ends the command with "interrupted"; one swallowed by a library (numba raises
+    none through ctypes callbacks) is still in :data:`EARLY`, and the first
+    :func:`stop_on_signals` starts with the stop already requested. SIGTERM and SIGHUP
+    then end a command through its cleanup (e.g. reproduce's staging directory) instead
+    of killing it outright. Main thread only; nothing is installed elsewhere.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, _early)
+
+
 def _name(signum: int) -> str:
     try:
         return signal.Signals(signum).name
@@ -76,6 +104,10 @@ def stop_on_signals(stop: StopRequest | None = None) -> Iterator[StopRequest]:
     (where signal handlers cannot be set) nothing is installed.
     """
     flag = stop if stop is not None else StopRequest()
+    if EARLY and not flag.received:
+        # A signal arrived during start-up, before any handler of ours held it.
+        flag.received.extend(EARLY)
+        flag.requested = True
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return

@@ -60,9 +60,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
+    from pneutrack._signals import install_early
+
+    if argv is None:  # the process's own command line, not a call from Python code
+        install_early()
     args_list = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    args = parser.parse_args(args_list)
+    try:
+        parser = build_parser()
+        args = parser.parse_args(args_list)
+    except KeyboardInterrupt:
+        print("pneutrack: interrupted", file=sys.stderr)
+        return 130
     args.argv = ["pneutrack", *args_list]
     try:
         return int(args._run(args))
