@@ -33,6 +33,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("linear model and sampled plant", frozenset({"linear", "sampled"})),
     ("design", frozenset({"design"})),
     ("closed loops", frozenset({"loops"})),
+    ("robustness", frozenset({"robustness"})),
     ("discrete controller", frozenset({"discrete"})),
     ("running a loop", frozenset({"sim", "rig"})),
     ("metrics", frozenset({"metrics"})),
@@ -44,10 +45,11 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
 
 # Arrows the layer order alone would allow but the architecture forbids: the analysis of a
 # run reads results, never the machinery that produced them.
+MACHINERY = ("plant", "linear", "sampled", "design", "loops", "robustness", "discrete")
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset(
-    {("metrics", m) for m in ("plant", "linear", "sampled", "design", "loops", "discrete")}
+    {("metrics", m) for m in MACHINERY}
     | {("metrics", m) for m in ("sim", "rig")}
-    | {("report", m) for m in ("plant", "linear", "sampled", "design", "loops", "discrete")}
+    | {("report", m) for m in MACHINERY}
     | {("report", m) for m in ("sim", "rig")}
 )
 
