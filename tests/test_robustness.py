@@ -18,6 +18,7 @@ from slycot import ab13md
 from pneutrack._types import CONTROLLERS, Array, CArray
 from pneutrack.design import continuous_controller, design
 from pneutrack.linear import linearize, plant_ss
+from pneutrack.loops import linear_summary
 from pneutrack.lti import SS, static
 from pneutrack.params import RigParams
 from pneutrack.plant import Plant
@@ -262,3 +263,14 @@ def test_decoupling_column_scaling_is_a_flow_gain_change() -> None:
     A, B, C = plant_ss(TABLE1.paper)
     x0, F0 = interaction(SS(A, 1.1 * B, C, np.zeros((2, 2))), G)
     assert x0 < 1e-12 and F0 < 1e-9
+
+
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_nominal_interaction_equals_the_linear_summary(name: str) -> None:
+    """The batched step responses against loops.closed_loop's, stepped by lti.step_response."""
+    d = design(TABLE1)
+    (row,) = [x for x in robustness(d, name, "H").decoupling if x.gain == "nominal"]
+    s = linear_summary(d, name)  # unit steps over 3 s at Ts = 1 ms; the peaks come by 0.1 s
+    np.testing.assert_allclose(
+        [row.x_peak, row.F_peak], [500 * s.x_per_F, 0.05 * s.F_per_x], rtol=1e-9, atol=1e-12
+    )

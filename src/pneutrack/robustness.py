@@ -86,7 +86,7 @@ from pneutrack.codec import Record
 from pneutrack.design import Design, assemble, check_name
 from pneutrack.errors import DesignError
 from pneutrack.linear import linearize, plant_ss
-from pneutrack.lti import SS, discretize, step_response
+from pneutrack.lti import SS, discretize
 from pneutrack.params import RigParams
 from pneutrack.plant import make_plant
 
@@ -317,52 +317,74 @@ def _grid(poles: CArray) -> Array:
     return np.unique(np.concatenate([w, extra]))
 
 
-def _peak(measure: Callable[[Array], Array], grid: Array, values: Array) -> tuple[float, float]:
-    """sup of ``measure`` near its largest local maxima on ``grid`` (module docstring)."""
-    v = values
-    left = np.concatenate([[True], v[1:] >= v[:-1]])
-    right = np.concatenate([v[:-1] >= v[1:], [True]])
-    cand = np.flatnonzero(left & right)
-    cand = cand[np.argsort(-v[cand], kind="stable")][:CANDIDATES]
+Sens = tuple[CArray, CArray]  # S_in, S_out at a set of frequencies
+Measure = Callable[[Sens], Array]
+
+
+def _peaks(measures: list[Measure], sens: Callable[[Array], Sens], grid: Array) -> list[Peak]:
+    """sup of each measure near its largest local maxima on ``grid`` (module docstring).
+
+    All brackets of all measures are zoomed together, one evaluation of ``sens`` per zoom.
+    """
     lw = np.log(grid)
-    best_v, best_w = float(v[cand[0]]), float(grid[cand[0]])
-    for i in (int(c) for c in cand):
-        lo, hi = lw[max(i - 1, 0)], lw[min(i + 1, len(lw) - 1)]
-        for _ in range(ZOOMS):
-            pts = np.linspace(lo, hi, 11)
-            vals = measure(np.exp(pts))
-            j = int(np.argmax(vals))
-            if vals[j] > best_v:
-                best_v, best_w = float(vals[j]), float(np.exp(pts[j]))
-            lo, hi = pts[max(j - 1, 0)], pts[min(j + 1, 10)]
-    return best_v, best_w
+    at_grid = sens(grid)
+    best: list[Peak] = []
+    brackets: list[tuple[int, float, float]] = []  # (measure, log w low, log w high)
+    for k, m in enumerate(measures):
+        v = m(at_grid)
+        left = np.concatenate([[True], v[1:] >= v[:-1]])
+        right = np.concatenate([v[:-1] >= v[1:], [True]])
+        cand = np.flatnonzero(left & right)
+        cand = cand[np.argsort(-v[cand], kind="stable")][:CANDIDATES]
+        best.append(Peak(float(v[cand[0]]), float(grid[cand[0]])))
+        brackets += [(k, lw[max(i - 1, 0)], lw[min(i + 1, len(lw) - 1)]) for i in map(int, cand)]
+    for _ in range(ZOOMS):
+        pts = np.array([np.linspace(lo, hi, 11) for _, lo, hi in brackets])
+        at = sens(np.exp(pts.ravel()))
+        vals = [m(at).reshape(pts.shape) for m in measures]
+        nxt = []
+        for b, (k, _, _) in enumerate(brackets):
+            j = int(np.argmax(vals[k][b]))
+            if vals[k][b, j] > best[k].value:
+                best[k] = Peak(float(vals[k][b, j]), float(np.exp(pts[b, j])))
+            nxt.append((k, pts[b, max(j - 1, 0)], pts[b, min(j + 1, 10)]))
+        brackets = nxt
+    return best
 
 
-def _sensitivity(P: SS, K: SS, w: Array, side: int) -> CArray:
-    """S_in(jw) = (I + K P)^-1 (side 0) or S_out(jw) = (I + P K)^-1 (side 1), (k, n, n)."""
+def _sensitivities(P: SS, K: SS, w: Array) -> Sens:
+    """S_in(jw) = (I + K P)^-1 and S_out(jw) = (I + P K)^-1, each (k, n, n)."""
     s = np.asarray(1j * w, dtype=np.complex128)
     Pj, Kj = _freq(P, s), _freq(K, s)
-    L = Kj @ Pj if side == 0 else Pj @ Kj
-    return np.asarray(np.linalg.inv(np.eye(L.shape[1])[None] + L), dtype=np.complex128)
+    eye = np.eye(Pj.shape[1])[None]
+    S_in = np.asarray(np.linalg.inv(eye + Kj @ Pj), dtype=np.complex128)
+    S_out = np.asarray(np.linalg.inv(eye + Pj @ Kj), dtype=np.complex128)
+    return S_in, S_out
 
 
 def _sigma(M: CArray) -> Array:
-    return np.asarray(np.linalg.svd(M, compute_uv=False)[:, 0], dtype=np.float64)
+    """Largest singular value of (k, n, n) matrices; for n = 2 from the Frobenius norm and
+    the determinant, ``sigma^2 = (F + sqrt(F^2 - 4 |det|^2)) / 2`` (svd is slower there)."""
+    if M.shape[-1] != 2:
+        return np.asarray(np.linalg.svd(M, compute_uv=False)[:, 0], dtype=np.float64)
+    F = np.sum(np.abs(M) ** 2, axis=(1, 2))
+    det = np.abs(M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0])
+    return np.asarray(np.sqrt(0.5 * (F + np.sqrt(np.maximum(F * F - 4.0 * det * det, 0.0)))))
 
 
-def _measures(n: int, scale: Array) -> list[Callable[[CArray], Array]]:
-    """Of S: |S_ii - 1/2| per channel, mu(S - I/2), sigma(W S W^-1), sigma(W T W^-1)."""
+def _measures(n: int, side: int, scale: Array) -> list[Measure]:
+    """Of S at ``side``: |S_ii - 1/2| per channel, mu(S - I/2), sigma(W S W^-1), sigma(W T W^-1)."""
     ws = scale[:, None] / scale[None, :]  # W M W^-1 is M * ws elementwise
     eye = np.eye(n)
 
-    def entry(i: int) -> Callable[[CArray], Array]:
-        return lambda S: np.asarray(np.abs(S[:, i, i] - 0.5), dtype=np.float64)
+    def entry(i: int) -> Measure:
+        return lambda S: np.asarray(np.abs(S[side][:, i, i] - 0.5), dtype=np.float64)
 
     return [
         *(entry(i) for i in range(n)),
-        lambda S: mu_diagonal(S - 0.5 * eye),
-        lambda S: _sigma(S * ws),
-        lambda S: _sigma((eye - S) * ws),
+        lambda S: mu_diagonal(S[side] - 0.5 * eye),
+        lambda S: _sigma(S[side] * ws),
+        lambda S: _sigma((eye - S[side]) * ws),
     ]
 
 
@@ -404,24 +426,20 @@ def loop_margins(
     def disk(v: float, w: float) -> DiskMargin:
         return DiskMargin.from_alpha(1.0 / v if stable else 0.0, w)
 
+    per_side = n + 3
+    measures = _measures(n, 0, np.ones(n)) + _measures(n, 1, W)
+    found = _peaks(measures, lambda w: _sensitivities(P, K, w), grid)
     sides: list[Side] = []
     for side, names in ((0, input_names), (1, output_names)):
-        S_grid = _sensitivity(P, K, grid, side)
-        peaks = []
-        for m in _measures(n, np.ones(n) if side == 0 else W):
-
-            def at(w: Array, m: Callable[[CArray], Array] = m, side: int = side) -> Array:
-                return m(_sensitivity(P, K, w, side))
-
-            peaks.append(_peak(at, grid, m(S_grid)))
+        peaks = [(p.value, p.omega) for p in found[side * per_side : (side + 1) * per_side]]
         sides.append(
             Side(
                 "input" if side == 0 else "output",
                 tuple(names[:n]),
                 tuple(disk(*p) for p in peaks[:n]),
                 disk(*peaks[n]),
-                Peak(*peaks[n + 1]),
-                Peak(*peaks[n + 2]),
+                found[side * per_side + n + 1],
+                found[side * per_side + n + 2],
             )
         )
     return sides[0], sides[1]
@@ -440,18 +458,52 @@ def _reference_loop(plant: SS, controller: SS, n_ref: int) -> SS:
     return SS(A, B, C, np.zeros((P.C.shape[0], n_ref)))
 
 
+def _step_peaks(loops: list[SS]) -> Array:
+    """max_k |y_k| of unit steps on each input of sampled loops with D = 0, (loops, p, m).
+
+    ``x_0 = 0``, ``x_{k+1} = A x_k + B``, ``y_k = C x_k``, all loops (of one size) at once.
+    In blocks of ``blk`` samples: ``y_{k0+j} = C A^j x_k0 + C sum_{i<j} A^i B`` and
+    ``x_{k0+blk} = A^blk x_k0 + sum_{i<blk} A^i B``, one matrix product per block.
+    """
+    A = np.stack([g.A for g in loops])
+    B = np.stack([g.B for g in loops])
+    C = np.stack([g.C for g in loops])
+    k, n, m = B.shape
+    p = C.shape[1]
+    n_samples = int(round(STEP_HORIZON / STEP_DT)) + 1
+    blk = 64
+    Pw = np.empty((k, blk + 1, n, n))  # A^j
+    Sw = np.empty((k, blk + 1, n, m))  # sum_{i<j} A^i B
+    Pw[:, 0] = np.eye(n)
+    Sw[:, 0] = 0.0
+    for j in range(1, blk + 1):
+        Pw[:, j] = A @ Pw[:, j - 1]
+        Sw[:, j] = A @ Sw[:, j - 1] + B
+    CP = (C[:, None] @ Pw[:, :blk]).reshape(k, blk * p, n)
+    CS = (C[:, None] @ Sw[:, :blk]).reshape(k, blk * p, m)
+    X = np.zeros((k, n, m))
+    peak = np.zeros((k, p, m))
+    for start in range(0, n_samples, blk):
+        nb = min(blk, n_samples - start)
+        Y = (CP @ X + CS).reshape(k, blk, p, m)[:, :nb]
+        peak = np.maximum(peak, np.max(np.abs(Y), axis=1))
+        X = Pw[:, blk] @ X + Sw[:, blk]
+    return peak
+
+
 def interaction(plant: SS, controller: SS) -> tuple[float, float]:
     """Peak |x| [m] for a 500 N F_ref step and peak |F| [N] for a 0.05 m x_ref step.
 
     ``plant`` has inputs (u_a, u_b) and outputs (F, x); ``controller`` inputs
     (F_ref, x_ref, F, x). Exact (zero-order hold of a step) samples every 1 ms over 2 s.
     """
-    cl = discretize(_reference_loop(plant, controller, 2), STEP_DT, "zoh")
-    y = step_response(cl.A, cl.B, cl.C, cl.D, int(round(STEP_HORIZON / STEP_DT)) + 1)
-    return (
-        FORCE_STEP * float(np.max(np.abs(y[:, 1, 0]))),
-        POSITION_STEP * float(np.max(np.abs(y[:, 0, 1]))),
-    )
+    return _interactions([plant], controller)[0]
+
+
+def _interactions(plants: list[SS], controller: SS) -> list[tuple[float, float]]:
+    loops = [discretize(_reference_loop(P, controller, 2), STEP_DT, "zoh") for P in plants]
+    peak = _step_peaks(loops)
+    return [(FORCE_STEP * float(p[1, 0]), POSITION_STEP * float(p[0, 1])) for p in peak]
 
 
 # ----------------------------------------------------------------------------------------
@@ -484,17 +536,15 @@ def plant_model(d: Design, plant: str) -> SS:
 
 
 def _decoupling(P: SS, G: SS) -> tuple[Interaction, ...]:
-    def row(gain: Literal["nominal", "k_qa", "k_qb", "k_qa/k_qb"], err: float) -> Interaction:
-        sa = {"nominal": 1.0, "k_qa": 1.0 + err, "k_qb": 1.0, "k_qa/k_qb": 1.0 + err}[gain]
-        sb = {"nominal": 1.0, "k_qa": 1.0, "k_qb": 1.0 + err, "k_qa/k_qb": 1.0 - err}[gain]
-        x_peak, F_peak = interaction(SS(P.A, P.B * np.array([sa, sb]), P.C, P.D), G)
-        return Interaction(gain, err, x_peak, F_peak)
-
-    gains: tuple[Literal["k_qa", "k_qb", "k_qa/k_qb"], ...] = ("k_qa", "k_qb", "k_qa/k_qb")
-    rows = [row("nominal", 0.0)]
-    for gain in gains:
-        rows += [row(gain, e) for e in ERRORS]
-    return tuple(rows)
+    cases: list[tuple[Literal["nominal", "k_qa", "k_qb", "k_qa/k_qb"], float, float, float]]
+    cases = [("nominal", 0.0, 1.0, 1.0)]
+    for e in ERRORS:
+        cases += [("k_qa", e, 1.0 + e, 1.0), ("k_qb", e, 1.0, 1.0 + e)]
+        cases += [("k_qa/k_qb", e, 1.0 + e, 1.0 - e)]
+    cases = cases[:1] + sorted(cases[1:], key=lambda c: ("k_qa", "k_qb", "k_qa/k_qb").index(c[0]))
+    plants = [SS(P.A, P.B * np.array([sa, sb]), P.C, P.D) for _, _, sa, sb in cases]
+    found = _interactions(plants, G)
+    return tuple(Interaction(g, e, x, F) for (g, e, _, _), (x, F) in zip(cases, found, strict=True))
 
 
 @functools.lru_cache(maxsize=64)
