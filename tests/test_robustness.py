@@ -8,6 +8,7 @@ the singular values; H(s) rebuilt with a changed k_qa (``RigParams.with_override
 
 from __future__ import annotations
 
+import json
 import math
 
 import control
@@ -25,6 +26,7 @@ from pneutrack.plant import Plant
 from pneutrack.robustness import (
     ERRORS,
     DiskMargin,
+    Interaction,
     closed_loop_poles,
     interaction,
     loop_margins,
@@ -232,19 +234,28 @@ def test_closed_loop_poles_with_a_feedthrough_plant() -> None:
 # ----------------------------------------------------------------------------------------
 
 
+def _xF(row: Interaction | tuple[float, float] | None) -> tuple[float, float]:
+    """(x_peak, F_peak) of a stable loop's row."""
+    if isinstance(row, Interaction):
+        row = None if row.x_peak is None or row.F_peak is None else (row.x_peak, row.F_peak)
+    assert row is not None, "unstable"
+    return row
+
+
 @pytest.mark.parametrize("name", ["noninteracting", "proposed"])
 def test_decoupling_zero_at_nominal_and_growing_with_the_error(name: str) -> None:
     r = robustness(design(TABLE1), name, "H")
     nominal = r.decoupling[0]
     assert nominal.gain == "nominal" and nominal.error == 0.0
-    assert nominal.x_peak < 1e-12 and nominal.F_peak < 1e-9  # m, N: round-off
+    x0, F0 = _xF(nominal)
+    assert x0 < 1e-12 and F0 < 1e-9  # m, N: round-off
     for gain in ("k_qa", "k_qb", "k_qa/k_qb"):
-        rows = {row.error: row for row in r.decoupling if row.gain == gain}
+        rows = {row.error: _xF(row) for row in r.decoupling if row.gain == gain}
         assert sorted(rows) == sorted(ERRORS)
         for sign in (-1, 1):
             errs = sorted((e for e in ERRORS if e * sign > 0), key=abs)
-            x = [nominal.x_peak] + [rows[e].x_peak for e in errs]
-            F = [nominal.F_peak] + [rows[e].F_peak for e in errs]
+            x = np.array([x0] + [rows[e][0] for e in errs])
+            F = np.array([F0] + [rows[e][1] for e in errs])
             assert np.all(np.diff(x) > 0) and np.all(np.diff(F) > 0), (gain, sign, x, F)
 
 
@@ -258,10 +269,11 @@ def test_decoupling_column_scaling_is_a_flow_gain_change() -> None:
     A, B, C = plant_ss(wrong.paper)
     Cc = continuous_controller(d, "proposed")
     G = SS(Cc.A, Cc.B, Cc.C, Cc.D)
-    x_peak, F_peak = interaction(SS(A, B, C, np.zeros((2, 2))), G)
-    np.testing.assert_allclose([row.x_peak, row.F_peak], [x_peak, F_peak], rtol=1e-9)
+    np.testing.assert_allclose(
+        _xF(row), _xF(interaction(SS(A, B, C, np.zeros((2, 2))), G)), rtol=1e-9
+    )
     A, B, C = plant_ss(TABLE1.paper)
-    x0, F0 = interaction(SS(A, 1.1 * B, C, np.zeros((2, 2))), G)
+    x0, F0 = _xF(interaction(SS(A, 1.1 * B, C, np.zeros((2, 2))), G))
     assert x0 < 1e-12 and F0 < 1e-9
 
 
@@ -271,6 +283,15 @@ def test_nominal_interaction_equals_the_linear_summary(name: str) -> None:
     d = design(TABLE1)
     (row,) = [x for x in robustness(d, name, "H").decoupling if x.gain == "nominal"]
     s = linear_summary(d, name)  # unit steps over 3 s at Ts = 1 ms; the peaks come by 0.1 s
-    np.testing.assert_allclose(
-        [row.x_peak, row.F_peak], [500 * s.x_per_F, 0.05 * s.F_per_x], rtol=1e-9, atol=1e-12
-    )
+    np.testing.assert_allclose(_xF(row), [500 * s.x_per_F, 0.05 * s.F_per_x], rtol=1e-9, atol=1e-12)
+
+
+def test_an_unstable_rig_loop_is_reported_not_stepped() -> None:
+    """A 10 Hz valve destabilizes the proposed loop on the virtual rig (H(s) is unchanged):
+    no margin, and no step peaks (they would grow without bound)."""
+    slow = TABLE1.with_overrides(valve={"bandwidth_hz": 10.0})
+    r = robustness(design(slow), "proposed", "rig")
+    assert not r.stable and r.max_real_pole > 0
+    assert r.input.simultaneous.alpha == 0.0 and r.output.simultaneous.alpha == 0.0
+    assert all(row.x_peak is None and row.F_peak is None for row in r.decoupling)
+    json.dumps(r.to_dict(), allow_nan=False)  # still strict JSON

@@ -91,23 +91,11 @@ from pneutrack.params import RigParams
 from pneutrack.plant import make_plant
 
 __all__ = [
-    "ROBUSTNESS_PLANTS",
-    "ERRORS",
-    "FORCE_STEP",
-    "POSITION_STEP",
-    "DiskMargin",
-    "Peak",
-    "Side",
-    "Interaction",
-    "Robustness",
-    "feedback_part",
-    "loop_margins",
-    "closed_loop_poles",
-    "interaction",
-    "plant_model",
-    "robustness",
-    "mu_diagonal",
-]
+    "ROBUSTNESS_PLANTS", "ERRORS", "FORCE_STEP", "POSITION_STEP",
+    "DiskMargin", "Peak", "Side", "Interaction", "Robustness",
+    "feedback_part", "loop_margins", "closed_loop_poles", "interaction", "mu_diagonal",
+    "plant_model", "robustness",
+]  # fmt: skip
 
 ROBUSTNESS_PLANTS: tuple[str, ...] = ("H", "rig")
 """'H': the paper's H(s) (Eq. 11); 'rig': the virtual rig's numerical linearization."""
@@ -203,16 +191,16 @@ class Interaction(Record):
         and k_qb by ``-error``.
     error : float
         Relative error (0.1 = +10 %).
-    x_peak : float
-        Peak |x| for a :data:`FORCE_STEP` F_ref step [m].
-    F_peak : float
-        Peak |F| for a :data:`POSITION_STEP` x_ref step [N].
+    x_peak : float or None
+        Peak |x| for a :data:`FORCE_STEP` F_ref step [m]; None if this loop is unstable.
+    F_peak : float or None
+        Peak |F| for a :data:`POSITION_STEP` x_ref step [N]; None if this loop is unstable.
     """
 
     gain: Literal["nominal", "k_qa", "k_qb", "k_qa/k_qb"]
     error: float
-    x_peak: float
-    F_peak: float
+    x_peak: float | None
+    F_peak: float | None
 
 
 @dataclass(frozen=True)
@@ -228,7 +216,7 @@ class Robustness(Record):
     poles : tuple of (float, float)
         Every closed-loop pole (plant and controller states) as (re, im) [rad/s], sorted.
     max_real_pole : float
-        The slowest pole's real part [rad/s].
+        The largest real part of the poles (the slowest pole's, if stable) [rad/s].
     stable : bool
     decoupling : tuple of Interaction
         Nominal first, then k_qa, k_qb and k_qa/k_qb for each of :data:`ERRORS`.
@@ -306,11 +294,12 @@ def _is_stable(poles: CArray) -> bool:
 
 
 def _grid(poles: CArray) -> Array:
-    """Log grid over 1e-3..1e5 rad/s widened to the poles, plus the pole frequencies."""
+    """Log grid over 1e-3..1e5 rad/s widened to the poles (within 1e-6..1e12), plus the
+    pole frequencies."""
     mag = np.abs(poles[np.abs(poles) > 0])
     lo = min(-3.0, math.floor(math.log10(float(mag.min())) - 1)) if mag.size else -3.0
     hi = max(5.0, math.ceil(math.log10(float(mag.max())) + 1)) if mag.size else 5.0
-    lo, hi = max(lo, hi - 20.0), min(hi, lo + 20.0)  # at most 20 decades
+    lo, hi = max(lo, -6.0), min(hi, 12.0)
     w = np.logspace(lo, hi, int(round((hi - lo) * PER_DECADE)) + 1)
     extra = np.concatenate([mag, np.abs(poles.imag)])
     extra = extra[(extra > 10.0**lo) & (extra < 10.0**hi)]
@@ -424,7 +413,9 @@ def loop_margins(
     W = np.ones(n) if output_scale is None else np.asarray(output_scale, dtype=np.float64)
 
     def disk(v: float, w: float) -> DiskMargin:
-        return DiskMargin.from_alpha(1.0 / v if stable else 0.0, w)
+        if not stable:
+            return DiskMargin.from_alpha(0.0, w)
+        return DiskMargin.from_alpha(1.0 / v if v > 0 else math.inf, w)  # v = 0: S = I/2
 
     per_side = n + 3
     measures = _measures(n, 0, np.ones(n)) + _measures(n, 1, W)
@@ -491,19 +482,26 @@ def _step_peaks(loops: list[SS]) -> Array:
     return peak
 
 
-def interaction(plant: SS, controller: SS) -> tuple[float, float]:
+def interaction(plant: SS, controller: SS) -> tuple[float, float] | None:
     """Peak |x| [m] for a 500 N F_ref step and peak |F| [N] for a 0.05 m x_ref step.
 
     ``plant`` has inputs (u_a, u_b) and outputs (F, x); ``controller`` inputs
     (F_ref, x_ref, F, x). Exact (zero-order hold of a step) samples every 1 ms over 2 s.
+    None if the loop is unstable (its steps grow without bound).
     """
     return _interactions([plant], controller)[0]
 
 
-def _interactions(plants: list[SS], controller: SS) -> list[tuple[float, float]]:
-    loops = [discretize(_reference_loop(P, controller, 2), STEP_DT, "zoh") for P in plants]
-    peak = _step_peaks(loops)
-    return [(FORCE_STEP * float(p[1, 0]), POSITION_STEP * float(p[0, 1])) for p in peak]
+def _interactions(plants: list[SS], controller: SS) -> list[tuple[float, float] | None]:
+    cont = [_reference_loop(P, controller, 2) for P in plants]
+    stable = [_is_stable(np.asarray(np.linalg.eigvals(g.A), dtype=np.complex128)) for g in cont]
+    out: list[tuple[float, float] | None] = [None] * len(plants)
+    idx = [i for i, ok in enumerate(stable) if ok]
+    if idx:
+        peaks = _step_peaks([discretize(cont[i], STEP_DT, "zoh") for i in idx])
+        for i, p in zip(idx, peaks, strict=True):
+            out[i] = (FORCE_STEP * float(p[1, 0]), POSITION_STEP * float(p[0, 1]))
+    return out
 
 
 # ----------------------------------------------------------------------------------------
@@ -544,7 +542,10 @@ def _decoupling(P: SS, G: SS) -> tuple[Interaction, ...]:
     cases = cases[:1] + sorted(cases[1:], key=lambda c: ("k_qa", "k_qb", "k_qa/k_qb").index(c[0]))
     plants = [SS(P.A, P.B * np.array([sa, sb]), P.C, P.D) for _, _, sa, sb in cases]
     found = _interactions(plants, G)
-    return tuple(Interaction(g, e, x, F) for (g, e, _, _), (x, F) in zip(cases, found, strict=True))
+    return tuple(
+        Interaction(g, e, *(f if f is not None else (None, None)))
+        for (g, e, _, _), f in zip(cases, found, strict=True)
+    )
 
 
 @functools.lru_cache(maxsize=64)
@@ -567,7 +568,8 @@ def robustness(d: Design, name: str, plant: str = "H") -> Robustness:
     Raises
     ------
     DesignError
-        Unknown ``name`` or ``plant``.
+        Unknown ``name`` or ``plant``, or a singular frequency response (a closed-loop pole
+        exactly on the imaginary axis).
     ParameterError
         ``plant='rig'`` and the virtual rig has no equilibrium.
 
@@ -577,8 +579,12 @@ def robustness(d: Design, name: str, plant: str = "H") -> Robustness:
     P = plant_model(d, plant)
     G = assemble(d, name)
     K = feedback_part(G, 2)
-    poles = closed_loop_poles(P, K)
-    side_in, side_out = loop_margins(P, K, output_scale=np.array([d.K_PF, d.K_PX]))
+    try:
+        poles = closed_loop_poles(P, K)
+        side_in, side_out = loop_margins(P, K, output_scale=np.array([d.K_PF, d.K_PX]))
+        decoupling = _decoupling(P, G)
+    except np.linalg.LinAlgError as exc:  # a closed-loop pole exactly on the grid's jw
+        raise DesignError(f"robustness of {name!r} with plant {plant!r}: {exc}") from None
     return Robustness(
         controller=name,
         plant=plant,
@@ -587,5 +593,5 @@ def robustness(d: Design, name: str, plant: str = "H") -> Robustness:
         poles=tuple((float(z.real), float(z.imag)) for z in poles),
         max_real_pole=float(np.max(poles.real)),
         stable=_is_stable(poles),
-        decoupling=_decoupling(P, G),
+        decoupling=decoupling,
     )
