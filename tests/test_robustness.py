@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import control
 import numpy as np
@@ -17,6 +18,8 @@ import pytest
 from slycot import ab13md
 
 from pneutrack._types import CONTROLLERS, Array, CArray
+from pneutrack.cli import main
+from pneutrack.commands.design import describe_design
 from pneutrack.design import continuous_controller, design
 from pneutrack.linear import linearize, plant_ss
 from pneutrack.loops import linear_summary
@@ -27,6 +30,7 @@ from pneutrack.robustness import (
     ERRORS,
     DiskMargin,
     Interaction,
+    Robustness,
     closed_loop_poles,
     interaction,
     loop_margins,
@@ -275,6 +279,30 @@ def test_decoupling_column_scaling_is_a_flow_gain_change() -> None:
     A, B, C = plant_ss(TABLE1.paper)
     x0, F0 = _xF(interaction(SS(A, 1.1 * B, C, np.zeros((2, 2))), G))
     assert x0 < 1e-12 and F0 < 1e-9
+
+
+# ----------------------------------------------------------------------------------------
+# (d) the command line
+# ----------------------------------------------------------------------------------------
+
+
+def test_design_json_carries_both_plants(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    assert main(["design", "--controller", "proposed", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert set(data) >= {"controller", "continuous", "discrete", "derived", "robustness"}
+    d = design(TABLE1)
+    for plant in ("H", "rig"):
+        got = Robustness.from_dict(data["robustness"][plant])
+        assert got == robustness(d, "proposed", plant)
+        assert got.input.simultaneous.gain_db is not None
+    f = tmp_path / "d.json"
+    assert main(["design", "--controller", "proposed", "--export", str(f)]) == 0
+    out = capsys.readouterr().out
+    assert json.loads(f.read_text()) == data
+    # the text keeps the design's lines and appends the robustness section
+    assert out.startswith(describe_design(TABLE1, "proposed") + "\n\nRobustness of 'proposed'")
 
 
 @pytest.mark.parametrize("name", CONTROLLERS)

@@ -1,17 +1,18 @@
-"""``pneutrack design``: the derived quantities and transfer functions; JSON export."""
+"""``pneutrack design``: the derived quantities, transfer functions and robustness; JSON export."""
 
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from pneutrack.commands._common import add_controller, add_design_overrides, add_rig, load_rig_args
 
 if TYPE_CHECKING:
     from pneutrack.params import RigParams
+    from pneutrack.robustness import DiskMargin, Interaction, Robustness, Side
 
 NAME = "design"
-HELP = "print the controller design (Eqs. 17-31) and optionally export it as JSON"
+HELP = "print the controller design (Eqs. 17-31) and its robustness; export it as JSON"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -19,18 +20,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_controller(p, default="proposed")
     add_design_overrides(p)
     p.add_argument("--export", metavar="FILE", help="write the design as JSON to FILE")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the design as JSON (what --export writes) instead of the text",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
+    import json
     import sys
 
-    from pneutrack.discrete import export_design
     from pneutrack.results import write_json
 
     rig = load_rig_args(args)
-    print(describe_design(rig, args.controller))
+    data = None
+    if args.json or args.export:
+        data = design_export(rig, args.controller, args.method, args.anti_windup)
+    if args.json:
+        print(json.dumps(data, indent=2, allow_nan=False))
+    else:
+        print(describe_design(rig, args.controller))
+        print(describe_robustness(rig, args.controller))
     if args.export:
-        data = export_design(rig, args.controller, method=args.method, anti_windup=args.anti_windup)
         write_json(args.export, data)
         print(f"exported {args.controller} to {args.export}", file=sys.stderr)
     return 0
@@ -94,3 +106,115 @@ def describe_design(rig: RigParams, name: str = "proposed") -> str:
         f"step mismatch {chk.step_mismatch:.3g} of peak",
     ]
     return "\n".join(lines)
+
+
+def _robustness_both(rig: RigParams, name: str) -> dict[str, Robustness | str]:
+    """Robustness with H(s) and with the virtual rig's linearization (or why not)."""
+    from pneutrack.design import design
+    from pneutrack.errors import PneutrackError
+    from pneutrack.robustness import robustness
+
+    d = design(rig)
+    out: dict[str, Robustness | str] = {"H": robustness(d, name, "H")}
+    try:
+        out["rig"] = robustness(d, name, "rig")
+    except PneutrackError as exc:  # the rig file designs, but the virtual rig does not hold
+        out["rig"] = f"no linearization of the virtual rig: {exc}"
+    return out
+
+
+def design_export(rig: RigParams, name: str, method: str, anti_windup: bool) -> dict[str, Any]:
+    """What ``--export`` writes and ``--json`` prints.
+
+    :func:`pneutrack.discrete.export_design` and ``"robustness": {"H": ..., "rig": ...}``,
+    each a :class:`pneutrack.robustness.Robustness` as a dict (``{"error": ...}`` when the
+    virtual rig has no equilibrium).
+    """
+    from pneutrack.discrete import export_design
+
+    data: dict[str, Any] = export_design(rig, name, method=method, anti_windup=anti_windup)
+    data["robustness"] = {
+        k: {"error": v} if isinstance(v, str) else v.to_dict()
+        for k, v in _robustness_both(rig, name).items()
+    }
+    return data
+
+
+def describe_robustness(rig: RigParams, name: str = "proposed") -> str:
+    """The robustness section of ``pneutrack design``: with H(s) and with the virtual rig.
+
+    Disk margins (skew 0) at the plant input and output, one channel at a time and all at
+    once; sensitivity peaks; closed-loop poles; the interaction of flow-gain errors
+    (:mod:`pneutrack.robustness`, ``docs/robustness.md``).
+    """
+    both = _robustness_both(rig, name)
+    rH, rR = both["H"], both["rig"]
+    assert not isinstance(rH, str)
+    plants = [("H(s), Eq. 11", rH)] + ([] if isinstance(rR, str) else [("virtual rig", rR)])
+    tables = [_rows(r) for _, r in plants]
+    lines = [
+        "",
+        f"Robustness of {name!r}: disk margins (skew 0) +-gain, +-phase @ rad/s",
+        f"  {'':26}" + "".join(f"{lab:<34}" for lab, _ in plants),
+    ]
+    for k, (lab, _) in enumerate(tables[0]):
+        lines.append(f"  {lab:<26}" + "".join(f"{t[k][1]:<34}" for t in tables))
+    lines.append("  sigma at the output with y in volts of P command (K_PF F, K_PX x)")
+    if isinstance(rR, str):
+        lines.append(f"  virtual rig: {rR}")
+    lines += [
+        "",
+        "Interaction with flow-gain errors, controller designed on the nominal k_qa, k_qb:",
+        f"  peak |x| [mm] for a {rH.force_step:g} N F_ref step / peak |F| [N] for a "
+        f"{rH.position_step:g} m x_ref step",
+    ]
+    for lab, r in plants:
+        lines.append(f"  {lab:<14}{'k_qa':>16}{'k_qb':>16}{'k_qa up, k_qb down':>22}")
+        lines.append(f"  {'nominal':<14}{_cell(r.decoupling[0]):>16}")
+        for e in sorted({row.error for row in r.decoupling[1:]}):
+            cells = [
+                next(row for row in r.decoupling if row.gain == g and row.error == e)
+                for g in ("k_qa", "k_qb", "k_qa/k_qb")
+            ]
+            lines.append(
+                f"  {f'{100 * e:+.0f} %':<14}{_cell(cells[0]):>16}{_cell(cells[1]):>16}"
+                f"{_cell(cells[2]):>22}"
+            )
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def _rows(r: Robustness) -> list[tuple[str, str]]:
+    """(label, cell) of the robustness table for one plant."""
+    out: list[tuple[str, str]] = []
+    for side in (r.input, r.output):
+        where = "input u" if side.where == "input" else "output y"
+        out.append((f"{where}, all at once", _margin(side.simultaneous)))
+        out += [
+            (f"{where}, {ch} alone", _margin(m))
+            for ch, m in zip(side.channels, side.loop_at_a_time, strict=True)
+        ]
+    out += [(f"peak sigma S, T at {side.where}", _sigmas(side)) for side in (r.input, r.output)]
+    out.append(("closed-loop poles", _poles(r)))
+    return out
+
+
+def _margin(m: DiskMargin) -> str:
+    gain = "inf" if m.gain_db is None else f"{m.gain_db:.2f}"
+    return f"+-{gain} dB +-{m.phase_deg:.1f} deg @ {m.omega:.3g}"
+
+
+def _sigmas(s: Side) -> str:
+    S, T = s.sigma_S, s.sigma_T
+    return f"{S.value:.3f} @ {S.omega:.3g}, {T.value:.3f} @ {T.omega:.3g}"
+
+
+def _poles(r: Robustness) -> str:
+    return f"{len(r.poles)}, max Re {r.max_real_pole:.4g}, " + (
+        "stable" if r.stable else "UNSTABLE"
+    )
+
+
+def _cell(row: Interaction) -> str:
+    if row.x_peak is None or row.F_peak is None:
+        return "unstable"
+    return f"{1e3 * row.x_peak:.3f} / {row.F_peak:.2f}"
