@@ -21,6 +21,7 @@ from pneutrack._types import CONTROLLERS, Array, CArray
 from pneutrack.cli import main
 from pneutrack.commands.design import describe_design
 from pneutrack.design import continuous_controller, design
+from pneutrack.errors import ParameterError
 from pneutrack.linear import linearize, plant_ss
 from pneutrack.loops import linear_summary
 from pneutrack.lti import SS, static
@@ -323,3 +324,24 @@ def test_an_unstable_rig_loop_is_reported_not_stepped() -> None:
     assert r.input.simultaneous.alpha == 0.0 and r.output.simultaneous.alpha == 0.0
     assert all(row.x_peak is None and row.F_peak is None for row in r.decoupling)
     json.dumps(r.to_dict(), allow_nan=False)  # still strict JSON
+
+
+def test_design_without_a_virtual_rig(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A rig that designs but whose virtual rig has no equilibrium: H(s) alone, and why."""
+    import pneutrack.robustness
+
+    def refuse(rig: RigParams, name: str) -> Plant:
+        raise ParameterError("no equilibrium (test)")
+
+    monkeypatch.setattr(pneutrack.robustness, "make_plant", refuse)
+    argv = ["design", "--K-PF", "0.012345"]  # a rig no other test builds (the caches)
+    assert main([*argv, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    why = "no linearization of the virtual rig: no equilibrium (test)"
+    assert data["robustness"]["rig"] == {"error": why}
+    assert data["robustness"]["H"]["plant"] == "H"
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert f"  virtual rig: {why}\n" in out and "H(s), Eq. 11" in out
