@@ -22,26 +22,27 @@ Disk margins (skew 0, the balanced disk)
 Channel i of the broken point is multiplied by ``f_i = (1 + d_i/2) / (1 - d_i/2)`` with
 complex ``|d_i| < alpha``: every gain in ``[(2 - alpha)/(2 + alpha), (2 + alpha)/(2 - alpha)]``
 and every phase in ``+-2 arctan(alpha/2)``, and their combinations inside the disk. With
-``F = diag(f_i) = (I - D/2)^-1 (I + D/2)``, ``D = diag(d_i)``::
+``Phi = diag(f_i) = (I - Delta/2)^-1 (I + Delta/2)``, ``Delta = diag(d_i)``::
 
-    I + F L = (I - D/2)^-1 (I - D (S - I/2)) (I + L)
+    I + Phi L = (I - Delta/2)^-1 (I - Delta (S - I/2)) (I + L)
 
-so a loop that is stable without F stays stable for every such F if and only if
+so a loop that is stable without Phi stays stable for every such Phi if and only if
 
-    alpha < 1 / sup_w mu(S(jw) - I/2)      (simultaneous: D = diag(d_1, d_2), all channels)
+    alpha < 1 / sup_w mu(S(jw) - I/2)      (simultaneous: Delta = diag(d_1, d_2), complex)
     alpha < 1 / sup_w |S_ii(jw) - 1/2|     (loop at a time: only d_i; S_ii = 1/(1 + l_i),
                                             l_i the loop of channel i with the others closed)
 
 For two complex scalar blocks mu equals its D-scaled upper bound ``inf_d sigma(diag(d, 1) M
 diag(1/d, 1))``, which for ``M = [[a, b], [c, e]]`` has a closed form (the optimal scaling
-``d^2 = |c|/|b|`` minimizes the Frobenius norm, and ``sigma_max^2 = (F + sqrt(F^2 -
-4 |det M|^2))/2`` grows with it at fixed ``|det M|``)::
+``d^2 = |c|/|b|`` minimizes the squared Frobenius norm N, and ``sigma_max^2 = (N + sqrt(N^2
+- 4 |det M|^2))/2`` grows with it at fixed ``|det M|``)::
 
-    mu(M) = sqrt((F + sqrt(F^2 - 4 |det M|^2)) / 2),   F = |a|^2 + |e|^2 + 2 |b| |c|
+    mu(M) = sqrt((N + sqrt(N^2 - 4 |det M|^2)) / 2),   N = |a|^2 + |e|^2 + 2 |b| |c|
 
 so no mu solver is needed (these are the numbers ``control.disk_margins`` gives with
-``skew=0``; tests check it). An unstable loop has margin 0. mu and the diagonal entries are
-unchanged by a diagonal scaling of the channels, so the margins do not depend on units.
+``skew=0``; tests check it). An unstable loop has margin 0 (and no step peaks). mu and the
+diagonal entries are unchanged by a diagonal scaling of the channels, so the margins do not
+depend on units.
 
 Sensitivity peaks
 -----------------
@@ -60,7 +61,7 @@ The controller stays designed on the nominal k_qa, k_qb; the plant's input chann
 scaled, ``P -> P diag(1 + e_a, 1 + e_b)``. For H(s) this is exactly a change of the valve
 flow gains of Eq. (11) (column j of H is proportional to k_qj); on the rig's linearization it
 scales valve j's command. Since ``Cn = H^-1 Hm (I - Hm)^-1`` (Eq. 18), ``H diag(1+e) Cn`` is
-diagonal when ``e_a = e_b``: only the ratio k_qa/k_qb decouples, so the table has k_qa alone,
+diagonal when ``e_a = e_b``: only the ratio k_qa/k_qb matters, so the table has k_qa alone,
 k_qb alone, and both in opposite directions (k_qa (1 + e), k_qb (1 - e)). The interaction is
 the peak |x| for a 500 N F_ref step and the peak |F| for a 0.05 m x_ref step (the Fig. 7/8
 step sizes) of the linear loop, its exact step response sampled at 1 ms over 2 s (the peaks
