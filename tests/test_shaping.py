@@ -127,3 +127,13 @@ def test_paper_sines_are_untouched_and_fig8_steps_no_longer_saturate() -> None:
 
     assert overshoot_F(paper) > 0.3  # the type-3 loop and windup: 36 %
     assert overshoot_F(opts) < 0.05  # the S-curve asks for no jerk the loop cannot follow
+
+
+def test_the_design_export_carries_the_shaping_and_none_when_off() -> None:
+    from pneutrack.discrete import export_design
+
+    rig = RigParams()
+    on = export_design(rig, "proposed", shaping=True)["discrete"]
+    off = export_design(rig, "proposed")["discrete"]
+    assert on["shaping"] == ReferenceShaping.derive(rig, "proposed").to_dict()  # type: ignore[index]
+    assert off["shaping"] is None  # type: ignore[index]

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     rig = load_rig_args(args)
     data = None
     if args.json or args.export:
-        data = design_export(rig, args.controller, args.method, args.anti_windup)
+        data = design_export(rig, args.controller, args.method, args.anti_windup, args.shape_refs)
     if args.json:
         print(json.dumps(data, indent=2, allow_nan=False))
     else:
@@ -123,7 +123,9 @@ def _robustness_both(rig: RigParams, name: str) -> dict[str, Robustness | str]:
     return out
 
 
-def design_export(rig: RigParams, name: str, method: str, anti_windup: bool) -> dict[str, Any]:
+def design_export(
+    rig: RigParams, name: str, method: str, anti_windup: bool, shaping: bool = False
+) -> dict[str, Any]:
     """What ``--export`` writes and ``--json`` prints.
 
     :func:`pneutrack.discrete.export_design` and ``"robustness": {"H": ..., "rig": ...}``,
@@ -132,7 +134,9 @@ def design_export(rig: RigParams, name: str, method: str, anti_windup: bool) -> 
     """
     from pneutrack.discrete import export_design
 
-    data: dict[str, Any] = export_design(rig, name, method=method, anti_windup=anti_windup)
+    data: dict[str, Any] = export_design(
+        rig, name, method=method, anti_windup=anti_windup, shaping=shaping
+    )
     data["robustness"] = {
         k: {"error": v} if isinstance(v, str) else v.to_dict()
         for k, v in _robustness_both(rig, name).items()
