@@ -26,6 +26,7 @@ KERNEL_SOURCES = (
     "plant/valves.py",
     "plant/kernels.py",
     "discrete.py",
+    "shaping.py",
     "sensors.py",
     "sampled.py",
     "sim.py",
