@@ -34,6 +34,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("design", frozenset({"design"})),
     ("closed loops", frozenset({"loops"})),
     ("robustness", frozenset({"robustness"})),
+    ("robustness curves", frozenset({"robustness_curves"})),
     ("reference shaping", frozenset({"shaping"})),
     ("discrete controller", frozenset({"discrete"})),
     ("running a loop", frozenset({"sim", "rig"})),
@@ -47,7 +48,8 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
 # Arrows the layer order alone would allow but the architecture forbids: the analysis of a
 # run reads results, never the machinery that produced them.
 MACHINERY = (
-    "plant", "linear", "sampled", "design", "loops", "robustness", "shaping", "discrete",
+    "plant", "linear", "sampled", "design", "loops", "robustness", "robustness_curves",
+    "shaping", "discrete",
 )  # fmt: skip
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset(
     {("metrics", m) for m in MACHINERY}

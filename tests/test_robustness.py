@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import control
@@ -345,3 +347,60 @@ def test_design_without_a_virtual_rig(
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert f"  virtual rig: {why}\n" in out and "H(s), Eq. 11" in out
+
+
+# ----------------------------------------------------------------------------------------
+# The curves of the figures
+# ----------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["p", "noninteracting", "proposed"])
+def test_loop_curves_agree_with_the_margins_and_an_independent_loop(name: str) -> None:
+    """l_i = 1/S_ii - 1 and the singular values, against python-control's feedback of the
+    same plant and controller built here, and against the margins of robustness()."""
+    from pneutrack.design import assemble
+    from pneutrack.robustness import robustness
+    from pneutrack.robustness_curves import loop_response
+
+    rig = RigParams()
+    d = design(rig)
+    w = np.logspace(0, 3, 400)
+    lr = loop_response(d, name, "H", w)
+    A, B, C = plant_ss(rig.paper)
+    P = control.ss(A, B, C, np.zeros((2, 2)))
+    G = assemble(d, name)
+
+    def static_ss(D: Array) -> control.StateSpace:
+        return control.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), D)
+
+    K = control.ss(G.A, -G.B[:, 2:], G.C, -G.D[:, 2:]) if G.n else static_ss(-G.D[:, 2:])
+    Lin = control.series(P, K)  # K P: the loop broken at u
+    S = np.moveaxis(np.asarray(control.feedback(static_ss(np.eye(2)), Lin)(1j * w)), -1, 0)
+    np.testing.assert_allclose(lr.sigma_S, np.linalg.svd(S, compute_uv=False), rtol=1e-8)
+    np.testing.assert_allclose(
+        lr.loop, 1.0 / np.diagonal(S, axis1=1, axis2=2) - 1.0, rtol=1e-7, atol=1e-12
+    )
+    # The loop-at-a-time margin at u_i is 1 / max |S_ii - 1/2| = 1 / max |1/(1 + l_i) - 1/2|.
+    r = robustness(d, name, "H")
+    for i, dm in enumerate(r.input.loop_at_a_time):
+        dense = loop_response(
+            d, name, "H", np.logspace(np.log10(dm.omega) - 0.05, np.log10(dm.omega) + 0.05, 801)
+        )
+        alpha = 1.0 / np.max(np.abs(1.0 / (1.0 + dense.loop[:, i]) - 0.5))
+        np.testing.assert_allclose(alpha, dm.alpha, rtol=1e-4)
+
+
+def test_design_writes_the_robustness_figure(tmp_path: Path) -> None:
+    out = tmp_path / "fig"
+    r = subprocess.run(
+        [sys.executable, "-m", "pneutrack", "design", "--figures", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    png = (out / "robustness.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+    r = subprocess.run(
+        [sys.executable, "-m", "pneutrack", "design", "--figures", ""],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stdout == ""

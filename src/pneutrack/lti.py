@@ -11,7 +11,8 @@ the rig:
   :func:`balance`, an exact (powers of 2) diagonal state scaling; :func:`pbh_minimal`, a
   PBH rank test of minimality;
 * :func:`discretize`, Tustin (bilinear, no prewarping) or zero-order-hold sampling;
-* :class:`FrequencyResponse`, the data a frequency-response figure reads.
+* :class:`FrequencyResponse`, the data a frequency-response figure reads;
+  :class:`LoopResponse`, the data of the loop and singular-value figures.
 
 Only numpy: sampling uses :func:`expm` (Pade 13 with scaling and squaring), so nothing
 here imports scipy.
@@ -37,6 +38,7 @@ __all__ = [
     "TF",
     "SS",
     "FrequencyResponse",
+    "LoopResponse",
     "LinearSummary",
     "trim",
     "tf",
@@ -466,6 +468,35 @@ class FrequencyResponse:
     omega: Array
     C: CArray
     T: CArray
+
+
+@dataclass(frozen=True)
+class LoopResponse:
+    """A feedback loop broken at the plant input, over frequency (``u = -K y``, ``y = P u``).
+
+    Computed by :func:`pneutrack.robustness_curves.loop_response`; here, below the report,
+    so that the figures read it without importing the analysis.
+
+    Attributes
+    ----------
+    controller, plant : str
+        The controller, and the plant it is closed with ('H' or 'rig').
+    omega : ndarray (k,)
+        Angular frequencies [rad/s].
+    loop : ndarray (k, 2), complex
+        Each channel's loop gain with the other loop closed, ``l_i = 1 / S_in,ii - 1``
+        (what the loop-at-a-time disk margin at u_i sees).
+    sigma_S, sigma_T : ndarray (k, 2)
+        Largest and smallest singular values of ``S_in = (I + K P)^-1`` and of
+        ``T_in = I - S_in``.
+    """
+
+    controller: str
+    plant: str
+    omega: Array
+    loop: CArray
+    sigma_S: Array
+    sigma_T: Array
 
 
 @dataclass(frozen=True)

@@ -95,7 +95,7 @@ __all__ = [
     "ROBUSTNESS_PLANTS", "ERRORS", "FORCE_STEP", "POSITION_STEP",
     "DiskMargin", "Peak", "Side", "Interaction", "Robustness",
     "feedback_part", "loop_margins", "closed_loop_poles", "interaction", "mu_diagonal",
-    "plant_model", "robustness",
+    "plant_model", "robustness", "frequency_matrix",
 ]  # fmt: skip
 
 ROBUSTNESS_PLANTS: tuple[str, ...] = ("H", "rig")
@@ -251,7 +251,7 @@ def feedback_part(controller: SS, n_ref: int) -> SS:
     return SS(G.A, -G.B[:, n_ref:], G.C, -G.D[:, n_ref:])
 
 
-def _freq(G: SS, s: CArray) -> CArray:
+def frequency_matrix(G: SS, s: CArray) -> CArray:
     """``D + C (sI - A)^-1 B`` at every ``s`` (k,), shape (k, p, m), one batched solve."""
     out = np.broadcast_to(G.D.astype(np.complex128), (len(s), *G.D.shape)).copy()
     if G.n:
@@ -345,7 +345,7 @@ def _peaks(measures: list[Measure], sens: Callable[[Array], Sens], grid: Array) 
 def _sensitivities(P: SS, K: SS, w: Array) -> Sens:
     """S_in(jw) = (I + K P)^-1 and S_out(jw) = (I + P K)^-1, each (k, n, n)."""
     s = np.asarray(1j * w, dtype=np.complex128)
-    Pj, Kj = _freq(P, s), _freq(K, s)
+    Pj, Kj = frequency_matrix(P, s), frequency_matrix(K, s)
     eye = np.eye(Pj.shape[1])[None]
     S_in = np.asarray(np.linalg.inv(eye + Kj @ Pj), dtype=np.complex128)
     S_out = np.asarray(np.linalg.inv(eye + Pj @ Kj), dtype=np.complex128)

@@ -25,6 +25,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="print the design as JSON (what --export writes) instead of the text",
     )
+    p.add_argument(
+        "--figures",
+        metavar="DIR",
+        help="write DIR/robustness.png: Bode plot of each channel's loop and the singular "
+        "values of S and T at the plant input, with H(s) and with the virtual rig",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -33,6 +39,10 @@ def run(args: argparse.Namespace) -> int:
 
     from pneutrack.results import write_json
 
+    if args.figures is not None and not args.figures:
+        from pneutrack.errors import ParameterError
+
+        raise ParameterError("--figures '': give a directory")
     rig = load_rig_args(args)
     data = None
     if args.json or args.export:
@@ -45,7 +55,30 @@ def run(args: argparse.Namespace) -> int:
     if args.export:
         write_json(args.export, data)
         print(f"exported {args.controller} to {args.export}", file=sys.stderr)
+    if args.figures is not None:
+        path = write_robustness_figure(rig, args.controller, args.figures)
+        print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def write_robustness_figure(rig: RigParams, name: str, out: str) -> str:
+    """``out/robustness.png`` for controller ``name`` with H(s) and the virtual rig (if it
+    has an operating point); returns the path written."""
+    from pathlib import Path
+
+    from pneutrack.design import design
+    from pneutrack.errors import ParameterError
+    from pneutrack.report import figures as fg
+    from pneutrack.robustness_curves import loop_response
+
+    d = design(rig)
+    responses = [loop_response(d, name, "H")]
+    try:
+        responses.append(loop_response(d, name, "rig"))
+    except ParameterError:
+        pass  # no operating point for the virtual rig: the section above says why
+    paths = fg.save(fg.robustness_figure(responses), Path(out) / "robustness")
+    return str(paths["png"])
 
 
 def describe_design(rig: RigParams, name: str = "proposed") -> str:

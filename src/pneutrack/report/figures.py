@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pneutrack.lti import FrequencyResponse
+from pneutrack.lti import FrequencyResponse, LoopResponse
 from pneutrack.metrics import window_mask
 from pneutrack.results import SimResult, atomic_write_bytes
 
@@ -34,6 +34,7 @@ __all__ = [
     "run_figure",
     "overlay_figure",
     "controller_figure",
+    "robustness_figure",
     "decoupling_figure",
     "render",
     "save",
@@ -199,6 +200,46 @@ def controller_figure(responses: Sequence[FrequencyResponse]) -> Figure:
                 axs[i, j].set_xlabel("angular frequency ω [rad/s]")
     axs[0, 0].legend(loc="best", fontsize=8, frameon=False)
     fig.suptitle("Controllers' feedback frequency responses (continuous realizations)", fontsize=11)
+    return fig
+
+
+_PLANT_STYLE = {"H": ("-", "H(s), Eq. 11"), "rig": (":", "virtual rig, linearized")}
+
+
+def robustness_figure(responses: Sequence[LoopResponse]) -> Figure:
+    """Bode magnitude and phase of each channel's loop (broken at u_i, the other closed) and
+    the singular values of S_in and T_in, for each controller and plant (H(s) solid, the
+    virtual rig's linearization dotted)."""
+    fig = _figure(10.0, 7.2, top=0.91)
+    axs = fig.subplots(2, 2, sharex=True)
+    for lr in responses:
+        ls, pl = _PLANT_STYLE.get(lr.plant, ("--", lr.plant))
+        c = _color(lr.controller)
+        label = f"{LABELS.get(lr.controller, lr.controller)}, {pl}"
+        for i, lw in ((0, 1.5), (1, 0.9)):
+            lab = label if i == 0 else None
+            axs[0, 0].loglog(lr.omega, np.abs(lr.loop[:, i]), ls=ls, color=c, lw=lw, label=lab)
+            axs[1, 0].semilogx(
+                lr.omega, np.degrees(np.unwrap(np.angle(lr.loop[:, i]))), ls=ls, color=c, lw=lw
+            )
+        axs[0, 1].loglog(lr.omega, lr.sigma_S[:, 0], ls=ls, color=c, lw=1.5)
+        axs[0, 1].loglog(lr.omega, lr.sigma_S[:, 1], ls=ls, color=c, lw=0.7)
+        axs[1, 1].loglog(lr.omega, lr.sigma_T[:, 0], ls=ls, color=c, lw=1.5)
+        axs[1, 1].loglog(lr.omega, lr.sigma_T[:, 1], ls=ls, color=c, lw=0.7)
+    for ax in (axs[0, 0], axs[0, 1], axs[1, 1]):
+        ax.axhline(1.0, color=REF_COLOR, lw=0.6)
+    axs[1, 0].axhline(-180.0, color=REF_COLOR, lw=0.6)
+    _style(axs[0, 0], "|l_i|", "loop gain of each channel (thick u_a, thin u_b)")
+    _style(axs[1, 0], "phase of l_i [deg]", xlabel="angular frequency ω [rad/s]")
+    _style(axs[0, 1], "σ(S_in)", "sensitivity at the plant input: largest (thick), smallest")
+    _style(axs[1, 1], "σ(T_in)", "complementary sensitivity", "angular frequency ω [rad/s]")
+    axs[0, 0].set_ylim(bottom=1e-4)
+    axs[1, 1].set_ylim(bottom=1e-4)
+    axs[0, 0].legend(loc="lower left", fontsize=7, frameon=False)
+    fig.suptitle(
+        "Loops broken at the plant input, u = -K y (pneutrack design; docs/robustness.md)",
+        fontsize=11,
+    )
     return fig
 
 
