@@ -51,6 +51,14 @@ __all__ = [
     "scenario_order",
     "controller_order",
     "names_text",
+    "BEYOND",
+    "BEYOND_LABEL",
+    "BEYOND_VARIANT",
+    "ROWS",
+    "row_label",
+    "row_of",
+    "row_base",
+    "is_beyond",
 ]
 
 Verdict = Literal["agrees", "partly", "disagrees", "not assessed"]
@@ -65,14 +73,40 @@ def scenario_order(name: str) -> tuple[int, str]:
     return (SCENARIOS.index(name), "") if name in SCENARIOS else (len(SCENARIOS), name)
 
 
+BEYOND = "proposed-aw-shape"
+"""Key of the row beyond the paper (run directories, ``metrics.json``, ``--controllers``):
+the proposed controller with anti-windup and reference shaping."""
+
+BEYOND_LABEL = "proposed + anti-windup + shaping (beyond the paper)"
+"""What every table, figure and report calls the :data:`BEYOND` row."""
+
+ROWS: tuple[str, ...] = (*CONTROLLERS, BEYOND)
+"""The rows of a reproduction: the paper's controllers, then the row beyond the paper."""
+
+
 def controller_order(name: str) -> int:
-    """Controllers in the order of :data:`pneutrack._types.CONTROLLERS`, others last."""
-    return CONTROLLERS.index(name) if name in CONTROLLERS else len(CONTROLLERS)
+    """Rows in the order of :data:`ROWS` (the paper's controllers first), others last."""
+    return ROWS.index(name) if name in ROWS else len(ROWS)
+
+
+def is_beyond(name: str) -> bool:
+    """The row is not one of the paper's controllers."""
+    return name == BEYOND
+
+
+def row_label(name: str) -> str:
+    """The row as a reader sees it: a paper controller's own name, or :data:`BEYOND_LABEL`."""
+    return BEYOND_LABEL if name == BEYOND else name
+
+
+def row_base(name: str) -> str:
+    """The paper's controller a row is built on ('proposed' for :data:`BEYOND`)."""
+    return "proposed" if name == BEYOND else name
 
 
 @dataclass(frozen=True)
 class Variant(Record):
-    """Diagnostic changes of a run (not the paper's set-up).
+    """Changes of a run from the paper's set-up (diagnostics, and the row beyond the paper).
 
     Attributes
     ----------
@@ -80,10 +114,32 @@ class Variant(Record):
         The plant's friction is viscous only (no Coulomb friction, no stiction).
     anti_windup : bool
         The controller has anti-windup (not the paper's controller).
+    shaping : bool
+        The controller shapes its references (not the paper's controller).
     """
 
     viscous_only: bool = False
     anti_windup: bool = False
+    shaping: bool = False
+
+    def to_dict(self) -> dict[str, JSON]:
+        """The fields; ``shaping`` only when on, so the paper's runs write the JSON they
+        wrote before the option existed (and a missing key reads as off)."""
+        d = super().to_dict()
+        if not self.shaping:
+            del d["shaping"]
+        return d
+
+
+BEYOND_VARIANT = Variant(anti_windup=True, shaping=True)
+"""The controller options of the :data:`BEYOND` row (on the proposed controller)."""
+
+
+def row_of(controller: str, variant: Variant) -> str:
+    """The row of a run of ``controller`` with ``variant``: :data:`BEYOND` for the proposed
+    controller with :data:`BEYOND_VARIANT`, else the controller's name (a diagnostic run
+    with anti-windup alone stays 'proposed', as it always was)."""
+    return BEYOND if controller == "proposed" and variant == BEYOND_VARIANT else controller
 
 
 @dataclass(frozen=True)
