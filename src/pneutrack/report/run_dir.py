@@ -43,6 +43,7 @@ from pneutrack.codec import to_json
 from pneutrack.errors import ParameterError
 from pneutrack.metrics import RunMetrics, run_metrics
 from pneutrack.params import RigParams, load_rig
+from pneutrack.report.summary import Variant, row_of
 from pneutrack.results import LOG_REQUIRED, SimResult, read_json, read_log_csv
 from pneutrack.scenarios import Scenario, load_scenario
 
@@ -385,6 +386,17 @@ class RunDirMetrics:
         return {**{k: v for k, v in self.kept.items() if k not in own}, **own}
 
 
+def _row(man: JSONObject) -> str:
+    """The manifest's controller; in a reproduce tree (its manifests have a ``group``) the
+    row it is stored under, ``proposed-aw-shape`` for the row beyond the paper, so that this
+    ``metrics.json`` stays the one ``pneutrack report`` of the tree reads."""
+    ctrl = str(man.get("controller", "?"))
+    if "group" not in man:
+        return ctrl
+    v = Variant(anti_windup=man.get("anti_windup") is True, shaping=bool(man.get("shaping")))
+    return row_of(ctrl, v)
+
+
 def run_dir_metrics(run: RunDir, kept: JSONObject | None = None) -> RunDirMetrics:
     """:func:`pneutrack.metrics.run_metrics` of the log, and how the run ended.
 
@@ -398,7 +410,7 @@ def run_dir_metrics(run: RunDir, kept: JSONObject | None = None) -> RunDirMetric
         steps=run.scenario.steps,
         steady=_steady_in_log(run),
         scenario=run.scenario.name,
-        controller=str(man.get("controller", "?")),
+        controller=_row(man),
         plant=str(man.get("plant", "?")),
         u_max=run.rig.valve.u_max,
     )

@@ -18,7 +18,9 @@ The modules, by role:
   two single-channel halves of ``fig7a`` from which :func:`pneutrack.metrics.interaction_metrics`
   measures the interaction the simultaneous steps of Figs. 7-8 cannot separate, and two
   diagnostic variants of ``fig8a`` with the proposed controller (viscous friction only;
-  anti-windup, not the paper's controller);
+  anti-windup, not the paper's controller); beside the paper's three controllers, the row
+  beyond the paper ``proposed-aw-shape`` (the proposed controller with anti-windup and
+  reference shaping) on every scenario they run;
 * :mod:`~pneutrack.reproduce.execution`: running them (:func:`execute` in worker processes,
   the figure workers, :func:`reproduce`);
 * :mod:`~pneutrack.reproduce.summary`: the typed summary from the runs' records

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +22,12 @@ import numpy as np
 from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.metrics import run_metrics
 from pneutrack.params import RigParams
-from pneutrack.report.summary import ReproduceSummary, RunRecord, controller_order
+from pneutrack.report.summary import (
+    ReproduceSummary,
+    RunRecord,
+    controller_order,
+    is_beyond,
+)
 from pneutrack.reproduce.output import staged
 from pneutrack.reproduce.planning import RunSpec, plan
 from pneutrack.reproduce.summary import StepResponses, linear_loops, step_responses, summarize
@@ -91,7 +96,7 @@ def record_of(result: SimResult, spec: RunSpec, rig: RigParams) -> RunRecord:
         steps=spec.scenario.steps,
         steady=spec.scenario.steady,
         scenario=spec.scenario.name,
-        controller=spec.controller,
+        controller=spec.row,
         plant=spec.plant,
         u_max=rig.valve.u_max,
     )
@@ -116,10 +121,12 @@ def _controller(rig: RigParams, spec: RunSpec) -> StateSpaceController:
     """The run's controller (designed, discretized and checked), built once per process."""
     from pneutrack.discrete import build_controller
 
-    key = (rig, spec.controller, spec.anti_windup)
+    key = (rig, spec.controller, spec.anti_windup, spec.shaping)
     ctrl = _CONTROLLERS.get(key)
     if ctrl is None:
-        ctrl = build_controller(rig, spec.controller, anti_windup=spec.anti_windup)
+        ctrl = build_controller(
+            rig, spec.controller, anti_windup=spec.anti_windup, shaping=spec.shaping
+        )
         _CONTROLLERS[key] = ctrl
     return ctrl
 
@@ -165,7 +172,7 @@ def execute(
         result = exc.partial
         status = f"diverged: {exc}"
     result.meta["status"] = status
-    d = Path(out) / spec.scenario.name / spec.controller
+    d = Path(out) / spec.key
     record = record_of(result, spec, rig)
     save_run(
         d,
@@ -216,6 +223,13 @@ def overlay(
     base = Path(out) / scenario
     fg.save(fg.overlay_figure(results, title=title, steady=steady), base / "overlay", svg=svg)
     return str(base / "overlay.png")
+
+
+def paper_controllers(rows: Iterable[str]) -> list[str]:
+    """The paper's controllers among ``rows``, in order: what the design figures and the
+    linear loops are drawn for (the row beyond the paper has the proposed controller's
+    feedback, and its shaper, a rate limit, has no frequency response)."""
+    return sorted({r for r in rows if not is_beyond(r)}, key=controller_order)
 
 
 def design_figures(out: str, rig: RigParams, controllers: Sequence[str], svg: bool = False) -> str:
@@ -366,7 +380,7 @@ def _run_all(
         warm_up(rig, plant)  # once, before the workers fork (they inherit the kernels)
     ex = pool(n_jobs)
     outcomes: list[RunOutcome] = []
-    ctrls = sorted({s.controller for s in specs}, key=controller_order)
+    ctrls = paper_controllers(s.row for s in specs)
     try:
         # The design figures need no run: start them first so they overlap the runs.
         side: list[Future[str]] = [submit(ex, design_figures, str(outp), rig, ctrls, svg)]
@@ -389,8 +403,8 @@ def _run_all(
                 left[name] -= 1
                 if left[name] == 0:  # every controller of this scenario has run
                     same = done_by.pop(name)
-                    same.sort(key=lambda g: controller_order(g.spec.controller))
-                    results = {g.spec.controller: g.result for g in same}
+                    same.sort(key=lambda g: controller_order(g.spec.row))
+                    results = {g.spec.row: g.result for g in same}
                     side.append(
                         submit(ex, overlay, str(outp), name, o.spec.title, results,
                                o.spec.scenario.steady, svg)

@@ -8,6 +8,13 @@ scenarios it adds (group ``interaction``) the two single-channel halves of
 gives: the rig with viscous friction only, and the controller with anti-windup (not the
 paper's controller). Derived scenarios carry ``derived_from``, which is
 how the summary and the claims find them again.
+
+The rows of a reproduction are :data:`~pneutrack.report.summary.ROWS`: the paper's three
+controllers and, beyond the paper, :data:`~pneutrack.report.summary.BEYOND`
+(``proposed-aw-shape``), the proposed controller with anti-windup and reference shaping
+(:data:`~pneutrack.report.summary.BEYOND_VARIANT`). That row runs every scenario the paper's
+controllers run (paper and interaction groups) under its own key, so it has its own run
+directories and table rows and is never taken for the paper's proposed controller.
 """
 
 from __future__ import annotations
@@ -15,10 +22,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from pneutrack._types import CONTROLLERS
 from pneutrack.errors import ParameterError, ScenarioError
 from pneutrack.params import RigParams
-from pneutrack.report.summary import Group, Variant
+from pneutrack.report.summary import (
+    BEYOND_VARIANT,
+    ROWS,
+    Group,
+    Variant,
+    row_base,
+    row_of,
+)
 from pneutrack.scenarios import SCENARIOS, PaperInfo, Scenario, Step, load_scenario
 
 __all__ = [
@@ -53,7 +66,9 @@ class RunSpec:
     viscous_only : bool
         Plant friction B v only (diagnostic).
     anti_windup : bool
-        Controller with anti-windup (diagnostic; not the paper's controller).
+        Controller with anti-windup (diagnostic, or the row beyond the paper).
+    shaping : bool
+        Controller with reference shaping (the row beyond the paper).
     """
 
     scenario: Scenario
@@ -63,15 +78,24 @@ class RunSpec:
     group: Group = "paper"
     viscous_only: bool = False
     anti_windup: bool = False
+    shaping: bool = False
 
     @property
     def key(self) -> str:
-        """``<scenario>/<controller>``: the run's directory relative to the output."""
-        return f"{self.scenario.name}/{self.controller}"
+        """``<scenario>/<row>``: the run's directory relative to the output."""
+        return f"{self.scenario.name}/{self.row}"
 
     @property
     def variant(self) -> Variant:
-        return Variant(viscous_only=self.viscous_only, anti_windup=self.anti_windup)
+        return Variant(
+            viscous_only=self.viscous_only, anti_windup=self.anti_windup, shaping=self.shaping
+        )
+
+    @property
+    def row(self) -> str:
+        """The run's row (:func:`~pneutrack.report.summary.row_of`): the controller's name,
+        or ``proposed-aw-shape`` for the row beyond the paper."""
+        return row_of(self.controller, self.variant)
 
     @property
     def title(self) -> str:
@@ -137,7 +161,8 @@ def plan(
     scenarios : sequence of str, optional
         Builtin names or TOML paths; default every builtin (:data:`~pneutrack.scenarios.SCENARIOS`).
     controllers : sequence of str, optional
-        Default every controller of :data:`pneutrack._types.CONTROLLERS`.
+        Rows of :data:`~pneutrack.report.summary.ROWS`: the paper's controllers and
+        ``proposed-aw-shape`` (beyond the paper); default all of them.
     plant : {'rig', 'paper'}
     seed : int
     duration : float, optional
@@ -145,7 +170,7 @@ def plan(
     extras : bool
         Add the interaction runs (when :data:`INTERACTION_BASE` is in the set) and the
         diagnostics (when :data:`DIAGNOSTIC_BASE` is in the set and 'proposed' among the
-        controllers).
+        controllers). The interaction runs have every row of ``controllers``.
 
     Raises
     ------
@@ -156,10 +181,10 @@ def plan(
     if plant not in ("rig", "paper"):
         raise ParameterError(f"plant {plant!r}: allowed rig, paper")
     names = list(SCENARIOS if scenarios is None else scenarios)
-    ctrls = list(CONTROLLERS if controllers is None else controllers)
+    ctrls = list(ROWS if controllers is None else controllers)
     for i, c in enumerate(ctrls):
-        if c not in CONTROLLERS:
-            raise ParameterError(f"unknown controller {c!r}: allowed {', '.join(CONTROLLERS)}")
+        if c not in ROWS:
+            raise ParameterError(f"unknown controller {c!r}: allowed {', '.join(ROWS)}")
         if c in ctrls[:i]:  # its runs would share their run directories and be counted twice
             raise ParameterError(f"controller {c!r} is given twice: give each once")
     if not names or not ctrls:
@@ -170,11 +195,11 @@ def plan(
         sc = sc.with_duration(duration) if duration is not None else sc
         sc.check(rig)  # as cut: its length and its references, before any run starts
         loaded.append(sc)
-    specs = [RunSpec(sc, c, plant, seed) for sc in loaded for c in ctrls]
+    specs = [_row(sc, c, plant, seed, "paper") for sc in loaded for c in ctrls]
     by_name = {sc.name: sc for sc in loaded}
     if extras and INTERACTION_BASE in by_name:
         for half in interaction_scenarios(by_name[INTERACTION_BASE]):
-            specs += [RunSpec(half, c, plant, seed, group="interaction") for c in ctrls]
+            specs += [_row(half, c, plant, seed, "interaction") for c in ctrls]
     if extras and DIAGNOSTIC_BASE in by_name and "proposed" in ctrls:
         base = by_name[DIAGNOSTIC_BASE]
         for suffix, viscous, aw, what in (
@@ -185,6 +210,17 @@ def plan(
             specs.append(RunSpec(sc, "proposed", plant, seed, "diagnostic", viscous, aw))
     _refuse_shared_names(specs)
     return specs
+
+
+def _row(sc: Scenario, row: str, plant: str, seed: int, group: Group) -> RunSpec:
+    """The run of ``row`` (a paper controller, or the row beyond the paper) on ``sc``."""
+    base = row_base(row)
+    if base == row:
+        return RunSpec(sc, row, plant, seed, group)
+    v = BEYOND_VARIANT
+    spec = RunSpec(sc, base, plant, seed, group, v.viscous_only, v.anti_windup, v.shaping)
+    assert spec.row == row
+    return spec
 
 
 def _refuse_shared_names(specs: Sequence[RunSpec]) -> None:

@@ -28,6 +28,7 @@ from pneutrack.report.summary import Group, ReproduceSummary, RunRecord, control
 from pneutrack.reproduce.execution import (
     design_figures,
     overlay,
+    paper_controllers,
     pool,
     record_of,
     run_figure,
@@ -84,10 +85,13 @@ def _stored(d: Path, recompute: bool) -> _Stored:
     src = stored if isinstance(stored, dict) else man
     group = _group(src.get("group", "paper"), str(mpath if stored is not None else d))
     sc = _with_metadata(load_scenario(d / "scenario.toml"), group)
+    # The row comes from what ran (controller, anti_windup, shaping), as the reproduction
+    # named it (RunSpec.row): the row beyond the paper is the proposed controller with both.
     spec = RunSpec(
         sc, str(man.get("controller", d.name)), str(man.get("plant", "rig")),
         int(man.get("seed") or 0), group,
         bool(man.get("viscous_only", False)), bool(man.get("anti_windup", False)),
+        bool(man.get("shaping")),
     )  # fmt: skip
     record = RunRecord.from_dict(stored, sc, str(mpath)) if stored is not None else None
     return _Stored(d, spec, str(man.get("status", "ok")), record)
@@ -201,7 +205,7 @@ def _figures(
                 svg,
             )  # fmt: skip
         )
-    ctrls = sorted({r.controller for r in records}, key=controller_order)
+    ctrls = paper_controllers(r.controller for r in records)
     futs.append(submit(ex, design_figures, str(out), rig, ctrls, svg))
     for f in futs:
         f.result()

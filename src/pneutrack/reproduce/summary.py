@@ -36,6 +36,8 @@ from pneutrack.report.summary import (
     RigFigures,
     RunRecord,
     controller_order,
+    is_beyond,
+    row_base,
     scenario_order,
 )
 from pneutrack.results import SimResult
@@ -94,7 +96,7 @@ def _invariance(
     controller: str,
     responses: Callable[[RunRecord], StepResponses],
 ) -> Invariance | None:
-    fig = catalogue.step_figure(controller)
+    fig = catalogue.step_figure(row_base(controller))  # the row beyond: Fig. 8's, as proposed
     if fig is None:
         return None
     by = {(r.name, r.controller): r for r in runs if r.group == "paper"}
@@ -147,6 +149,8 @@ def summarize(
         rig=RigFigures.of(rig),
         interaction=interaction,
         transient_invariance=invariance,
-        linear=dict(linear) if linear is not None else linear_loops(rig, ctrls),
+        linear=dict(linear)
+        if linear is not None
+        else linear_loops(rig, [c for c in ctrls if not is_beyond(c)]),
     )
     return replace(summary, claims=evaluate_claims(summary))
