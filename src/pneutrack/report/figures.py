@@ -9,6 +9,9 @@ processes. Units at the edges: forces in N, positions and position errors in mm.
 Styles are fixed per controller so that every figure and the report agree:
 references solid black, responses dashed in the controller's colour (as in the paper's
 Figs. 7-10: "solid lines are reference inputs and dash lines are experimental results").
+The row beyond the paper (:data:`~pneutrack.report.summary.BEYOND`) is drawn apart from the
+paper's controllers: its responses dash-dotted, its errors dashed (theirs are solid), in
+its own colour, and its legend label says it is beyond the paper.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import numpy as np
 
 from pneutrack.lti import FrequencyResponse
 from pneutrack.metrics import window_mask
+from pneutrack.report.summary import BEYOND, BEYOND_LABEL
 from pneutrack.results import SimResult, atomic_write_bytes
 
 if TYPE_CHECKING:
@@ -39,15 +43,21 @@ __all__ = [
     "save",
 ]
 
-COLORS = {"p": "#d95f02", "noninteracting": "#7570b3", "proposed": "#1b9e77"}
+COLORS = {"p": "#d95f02", "noninteracting": "#7570b3", "proposed": "#1b9e77", BEYOND: "#e7298a"}
 """Colour of each controller (colour-blind safe, Dark2)."""
 
 LABELS = {
     "p": "P (Fig. 6)",
     "noninteracting": "non-interacting (Eq. 18)",
     "proposed": "proposed (Eq. 27)",
+    BEYOND: BEYOND_LABEL,
 }
 """Legend label of each controller."""
+
+RESPONSE_LS = {BEYOND: "-."}
+"""Line style of a controller's responses where it is not the paper's dashes."""
+ERROR_LS = {BEYOND: "--"}
+"""Line style of a controller's errors where it is not solid."""
 
 REF_COLOR = "#222222"
 _DPI = 100
@@ -102,21 +112,22 @@ def run_figure(
     c = _color(controller)
     ax = axs[0, 0]
     ax.plot(t, result["F_ref"], color=REF_COLOR, lw=1.2, label="F_ref")
-    ax.plot(t, result["F"], color=c, lw=1.4, ls="--", label="F")
+    ls, els = RESPONSE_LS.get(controller, "--"), ERROR_LS.get(controller, "-")
+    ax.plot(t, result["F"], color=c, lw=1.4, ls=ls, label="F")
     _style(ax, "force F [N]", "force")
     ax.legend(loc="best", fontsize=8, frameon=False)
     ax = axs[0, 1]
     ax.plot(t, 1e3 * result["x_ref"], color=REF_COLOR, lw=1.2, label="x_ref")
-    ax.plot(t, 1e3 * result["x"], color=c, lw=1.4, ls="--", label="x")
+    ax.plot(t, 1e3 * result["x"], color=c, lw=1.4, ls=ls, label="x")
     _style(ax, "position x [mm]", "position")
     ax.legend(loc="best", fontsize=8, frameon=False)
     ax = axs[1, 0]
     _shade(ax, steady)
-    ax.plot(t, e_f, color=c, lw=1.0)
+    ax.plot(t, e_f, color=c, lw=1.0, ls=els)
     _style(ax, "e_f = F_ref - F [N]", "force error", "time t [s]")
     ax = axs[1, 1]
     _shade(ax, steady)
-    ax.plot(t, 1e3 * e_x, color=c, lw=1.0)
+    ax.plot(t, 1e3 * e_x, color=c, lw=1.0, ls=els)
     _style(ax, "e_x = x_ref - x [mm]", "position error", "time t [s]")
     fig.suptitle(f"{title} — {LABELS.get(controller, controller)}", fontsize=11)
     return fig
@@ -134,9 +145,12 @@ def overlay_figure(
     steady-state offsets are otherwise invisible beside the step transients.
     """
     rows = 3 if steady else 2
-    fig = _figure(
-        10.0, 3.0 * rows + 0.6, top=0.91 if steady else 0.87, bottom=0.06 if steady else 0.08
-    )
+    ncol = 4 if len(results) > 3 else len(results) + 1  # legend: the reference, then each
+    lines = -(-(len(results) + 1) // ncol)
+    base = 3.0 * rows + 0.6
+    height = base + 0.25 * (lines - 1)  # inches: a second legend line adds a quarter inch
+    top = 1 - ((0.09 if steady else 0.13) * base + 0.25 * (lines - 1)) / height
+    fig = _figure(10.0, height, top=top, bottom=0.06 if steady else 0.08)
     axs = fig.subplots(rows, 2, squeeze=False)
     first = next(iter(results.values()))
     t0 = first.t
@@ -145,16 +159,17 @@ def overlay_figure(
     for name, r in results.items():
         c = _color(name)
         lab = LABELS.get(name, name)
+        ls, els = RESPONSE_LS.get(name, "--"), ERROR_LS.get(name, "-")
         e_f, e_x = r.errors()
-        axs[0, 0].plot(r.t, r["F"], color=c, lw=1.3, ls="--", label=lab)
-        axs[0, 1].plot(r.t, 1e3 * r["x"], color=c, lw=1.3, ls="--", label=lab)
-        axs[1, 0].plot(r.t, e_f, color=c, lw=0.9, label=lab)
-        axs[1, 1].plot(r.t, 1e3 * e_x, color=c, lw=0.9, label=lab)
+        axs[0, 0].plot(r.t, r["F"], color=c, lw=1.3, ls=ls, label=lab)
+        axs[0, 1].plot(r.t, 1e3 * r["x"], color=c, lw=1.3, ls=ls, label=lab)
+        axs[1, 0].plot(r.t, e_f, color=c, lw=0.9, ls=els, label=lab)
+        axs[1, 1].plot(r.t, 1e3 * e_x, color=c, lw=0.9, ls=els, label=lab)
         if steady:
             m = window_mask(r.t, [tuple(w) for w in steady])  # type: ignore[misc]
             tt = np.where(m, r.t, np.nan)
-            axs[2, 0].plot(tt, np.where(m, e_f, np.nan), color=c, lw=0.9)
-            axs[2, 1].plot(tt, np.where(m, 1e3 * e_x, np.nan), color=c, lw=0.9)
+            axs[2, 0].plot(tt, np.where(m, e_f, np.nan), color=c, lw=0.9, ls=els)
+            axs[2, 1].plot(tt, np.where(m, 1e3 * e_x, np.nan), color=c, lw=0.9, ls=els)
     for j in range(2):
         _shade(axs[1, j], steady)
     _style(axs[0, 0], "force F [N]", "force: reference solid, responses dashed")
@@ -168,9 +183,9 @@ def overlay_figure(
         axs[1, 0].set_xlabel("time t [s]")
         axs[1, 1].set_xlabel("time t [s]")
     handles, labels = axs[0, 1].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=9, frameon=False,
-               bbox_to_anchor=(0.5, 0.975))  # fmt: skip
-    fig.suptitle(title, fontsize=12, y=0.995)
+    fig.legend(handles, labels, loc="upper center", ncol=ncol, fontsize=9, frameon=False,
+               bbox_to_anchor=(0.5, 1 - 0.025 * base / height))  # fmt: skip
+    fig.suptitle(title, fontsize=12, y=1 - 0.005 * base / height)
     return fig
 
 
