@@ -12,19 +12,21 @@ from __future__ import annotations
 
 import base64
 import html
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from pneutrack.report.beyond import NOT_IN_VERDICT, beyond_lines
 from pneutrack.report.markdown import (
     HEADER,
     INTERACTION_HEADER,
     INVARIANCE_HEADER,
     VERDICT_MARK,
+    beyond_note,
     interaction_rows,
     invariance_rows,
     metrics_rows,
 )
-from pneutrack.report.summary import Claim, ReproduceSummary, RunRecord
+from pneutrack.report.summary import BEYOND, Claim, ReproduceSummary, RunRecord, row_label
 from pneutrack.results import atomic_write_text
 
 __all__ = ["render_html", "write_html"]
@@ -94,16 +96,20 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return f'<div class="scroll">{table}</div>'
 
 
-def _claims(claims: Sequence[Claim]) -> str:
+def _claims(claims: Sequence[Claim], extra: Mapping[str, Sequence[tuple[str, str]]]) -> str:
     out = []
     for c in claims:
         cls = c.verdict.replace(" ", "-")
         vals = "".join(f"<li>{_e(k)}: {_e(v)}</li>" for k, v in c.values)
+        beyond = ""
+        if c.id in extra:
+            more = "".join(f"<li>{_e(k)}: {_e(v)}</li>" for k, v in extra[c.id])
+            beyond = f'<p class="muted beyond">{_e(NOT_IN_VERDICT)}:</p><ul>{more}</ul>'
         expl = f"<p><b>Why:</b> {_e(c.explanation)}</p>" if c.explanation else ""
         out.append(
             f'<div class="claim {cls}" id="claim-{_e(c.id)}"><p><span class="verdict">'
             f"{_e(VERDICT_MARK[c.verdict])}</span> — {_e(c.claim)}</p>"
-            f'<p class="muted">Measured as: {_e(c.measure)}.</p><ul>{vals}</ul>{expl}</div>'
+            f'<p class="muted">Measured as: {_e(c.measure)}.</p><ul>{vals}</ul>{beyond}{expl}</div>'
         )
     return "\n".join(out)
 
@@ -129,11 +135,16 @@ def render_html(summary: ReproduceSummary, out: str | Path) -> str:
         "and N. Steady statistics over each scenario's steady-state windows (shaded in the "
         "figures); settling within a 2 % band of the step height. Claims: "
         f"{_e(tally)}.</p>",
+        *(
+            [f'<p class="beyond">{_e(beyond_note(markdown=False))}</p>']
+            if any(r.controller == BEYOND for r in runs)
+            else []
+        ),
         '<h2 id="claims">The paper\'s claims against the simulation</h2>',
         '<p class="muted">Each verdict is computed from the metrics below with the thresholds '
         "documented in <code>pneutrack.report.claims</code>; where the simulation disagrees, "
         "the explanation is assembled from further measurements.</p>",
-        _claims(summary.claims),
+        _claims(summary.claims, beyond_lines(summary)),
         '<h2 id="metrics">Metrics per scenario and controller</h2>',
         _table(HEADER, metrics_rows(summary)),
     ]
@@ -166,8 +177,8 @@ def render_html(summary: ReproduceSummary, out: str | Path) -> str:
         inner = "".join(
             _img(
                 out / name / r.controller / "figure.png",
-                f"{name} {r.controller}",
-                f"{name} — {r.controller}",
+                f"{name} {row_label(r.controller)}",
+                f"{name} — {row_label(r.controller)}",
             )
             for r in per
         )

@@ -11,7 +11,8 @@ from pathlib import Path
 from typing import Literal
 
 from pneutrack.metrics import StepMetrics
-from pneutrack.report.summary import ReproduceSummary
+from pneutrack.report.beyond import NOT_IN_VERDICT, beyond_lines
+from pneutrack.report.summary import BEYOND, BEYOND_LABEL, ReproduceSummary, row_label
 from pneutrack.results import atomic_write_text
 
 __all__ = [
@@ -72,7 +73,7 @@ def metrics_rows(summary: ReproduceSummary, groups: Sequence[str] = ("paper",)) 
         rows.append(
             [
                 name,
-                m.controller,
+                row_label(m.controller),
                 _f(w.e_x.rms, 1e3),
                 _f(w.e_x.max_abs, 1e3, 2),
                 _f(w.e_f.rms, 1.0, 2),
@@ -127,7 +128,7 @@ def interaction_rows(summary: ReproduceSummary) -> list[list[str]]:
         i = rec.metrics
         rows.append(
             [
-                c,
+                row_label(c),
                 f"{1e3 * i.x_from_F.max_abs:.3f}",
                 f"{100 * i.x_from_F.relative:.2f}",
                 f"{i.F_from_x.max_abs:.2f}",
@@ -143,7 +144,7 @@ INVARIANCE_HEADER = ("controller", "compared", "force [% of step]", "position [%
 def invariance_rows(summary: ReproduceSummary) -> list[list[str]]:
     """One row per controller of the transient invariance, in % of the step."""
     return [
-        [c, ", ".join(d.scenarios), _f(d.F, 100, 2), _f(d.x, 100, 2)]
+        [row_label(c), ", ".join(d.scenarios), _f(d.F, 100, 2), _f(d.x, 100, 2)]
         for c, d in summary.transient_invariance.items()
     ]
 
@@ -165,6 +166,7 @@ def markdown(summary: ReproduceSummary) -> str:
         "scenario's steady-state windows; settling within a 2 % band of the step height "
         "(n.s.: not settled by the end of the window). Units: mm and N.",
         "",
+        *([beyond_note(), ""] if any(r.controller == BEYOND for r in runs) else []),
         "## Metrics per scenario and controller",
         "",
         _md_table(HEADER, metrics_rows(summary)),
@@ -193,6 +195,7 @@ def markdown(summary: ReproduceSummary) -> str:
             "",
         ]
     lines += ["## The paper's claims", ""]
+    extra = beyond_lines(summary)
     for c in summary.claims:
         lines.append(f"### {VERDICT_MARK[c.verdict]}: {c.claim}")
         lines.append("")
@@ -200,6 +203,9 @@ def markdown(summary: ReproduceSummary) -> str:
         lines.append("")
         for label, val in c.values:
             lines.append(f"- {label}: {val}")
+        if c.id in extra:
+            lines += ["", f"*{NOT_IN_VERDICT}:*", ""]
+            lines += [f"- {label}: {val}" for label, val in extra[c.id]]
         if c.explanation:
             lines += ["", f"*Why:* {c.explanation}"]
         lines.append("")
@@ -213,10 +219,22 @@ def markdown(summary: ReproduceSummary) -> str:
         "- [controllers' frequency responses](figures/controllers.png)",
         "- [closed loops with H(s): decoupling](figures/decoupling.png)",
         "",
-        "Per-run figures, logs and metrics: `<scenario>/<controller>/`.",
+        f"Per-run figures, logs and metrics: `<scenario>/<controller>/` (`{BEYOND}` for the "
+        "row beyond the paper).",
         "",
     ]
     return "\n".join(lines)
+
+
+def beyond_note(markdown: bool = True) -> str:
+    """What the row beyond the paper is, for the top of a report (Markdown or plain text)."""
+    b, c = ("**", "`") if markdown else ("", "")
+    return (
+        f"Beyond the paper: the rows {b}{BEYOND_LABEL}{b} ({c}{BEYOND}{c}) are the proposed "
+        f"controller with anti-windup and reference shaping ({c}--anti-windup --shape-refs{c}, "
+        "docs/controller-options.md), not the paper's controller. They run every scenario the "
+        "paper's controllers run and are shown beside them; no verdict counts them."
+    )
 
 
 def write_markdown(path: str | Path, summary: ReproduceSummary) -> Path:
