@@ -17,7 +17,8 @@ from pneutrack.commands._common import (
 
 NAME = "reproduce"
 HELP = (
-    "run every scenario (Figs. 7-10) with the p, noninteracting and proposed controllers; "
+    "run every scenario (Figs. 7-10) with the p, noninteracting and proposed controllers, and "
+    "beside them the proposed controller with anti-windup and shaping (beyond the paper); "
     "writes logs, metrics, figures, summary.md and a self-contained report.html"
 )
 
@@ -53,7 +54,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     p.add_argument(
         "--controllers", type=_names, default=None, metavar="A,B,...",
-        help="comma-separated controllers (default p,noninteracting,proposed)",
+        help="comma-separated rows: the paper's p, noninteracting, proposed, and "
+        "proposed-aw-shape, the proposed controller with --anti-windup --shape-refs (beyond "
+        "the paper; its own row in every table and figure, in no verdict); default all four",
+    )  # fmt: skip
+    p.add_argument(
+        "--no-beyond", action="store_true",
+        help="leave out the row beyond the paper (proposed-aw-shape): the paper's controllers "
+        "only, as before that row existed",
     )  # fmt: skip
     p.add_argument(
         "--duration", type=positive_float, default=None, metavar="S",
@@ -70,10 +78,14 @@ def run(args: argparse.Namespace) -> int:
     import time
 
     from pneutrack.report.markdown import text_summary
+    from pneutrack.report.summary import ROWS, is_beyond
     from pneutrack.reproduce import RunOutcome, default_jobs, plan, prepare, reproduce
     from pneutrack.reproduce.output import check_out
 
     rig = load_rig_args(args)
+    ctrls = args.controllers
+    if args.no_beyond:
+        ctrls = [c for c in (ROWS if ctrls is None else ctrls) if not is_beyond(c)]
     jobs = args.jobs if args.jobs is not None else default_jobs()
     t0 = time.perf_counter()
 
@@ -95,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     specs = plan(
         rig,
         scenarios=args.scenarios,
-        controllers=args.controllers,
+        controllers=ctrls,
         plant=args.plant,
         seed=args.seed,
         duration=args.duration,
@@ -109,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     )
     summary = reproduce(
         args.out, rig, plant=args.plant, seed=args.seed, jobs=jobs, scenarios=args.scenarios,
-        controllers=args.controllers, duration=args.duration, command=args.argv, progress=progress,
+        controllers=ctrls, duration=args.duration, command=args.argv, progress=progress,
         svg=args.svg,
     )  # fmt: skip
     wall = time.perf_counter() - t0
