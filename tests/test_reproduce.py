@@ -24,6 +24,8 @@ from pneutrack import cli
 from pneutrack.commands import report as report_cmd
 from pneutrack.commands import reproduce as reproduce_cmd
 from pneutrack.errors import ParameterError, ScenarioError
+from pneutrack.report.claims import evaluate_claims
+from pneutrack.report.summary import BEYOND, BEYOND_LABEL, ReproduceSummary
 from pneutrack.reproduce import plan, rebuild, reproduce
 from pneutrack.results import read_json
 from pneutrack.scenarios import PaperInfo, load_scenario
@@ -43,8 +45,8 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[in
     out = tmp_path_factory.mktemp("small")
     calls: list[tuple[int, int, str]] = []
     reproduce(
-        out, scenarios=["fig7a", "fig8a"], controllers=["p", "proposed"], duration=1.5, jobs=1,
-        progress=lambda i, n, o: calls.append((i, n, o.spec.key)),
+        out, scenarios=["fig7a", "fig8a"], controllers=["p", "proposed", BEYOND], duration=1.5,
+        jobs=1, progress=lambda i, n, o: calls.append((i, n, o.spec.key)),
     )  # fmt: skip
     return out, calls
 
@@ -52,8 +54,15 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[in
 def test_plan_adds_interaction_and_diagnostic_runs(rig: Any) -> None:
     specs = plan(rig)
     keys = [s.key for s in specs]
-    assert len(keys) == len(set(keys)) == 8 * 3 + 2 * 3 + 2
+    # Four rows (the paper's three and the one beyond it) on the eight scenarios and the two
+    # interaction halves, and the two diagnostics.
+    assert len(keys) == len(set(keys)) == 8 * 4 + 2 * 4 + 2
     assert "fig7a-F-only/p" in keys and "fig8a-viscous-friction/proposed" in keys
+    assert "fig10b/proposed-aw-shape" in keys and "fig7a-x-only/proposed-aw-shape" in keys
+    beyond = next(s for s in specs if s.key == "fig10b/proposed-aw-shape")
+    assert (beyond.controller, beyond.anti_windup, beyond.shaping) == ("proposed", True, True)
+    aw = next(s for s in specs if s.key == "fig8a-anti-windup/proposed")
+    assert (aw.anti_windup, aw.shaping) == (True, False)  # the diagnostic, as it was
     fo = next(s for s in specs if s.key == "fig7a-F-only/p").scenario
     assert {s.channel for s in fo.steps} == {"F"}
 
@@ -99,7 +108,7 @@ def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
         ("fig7a", "p"),
         ("fig8a", "proposed"),
     }
-    assert set(summary["interaction"]) == {"p", "proposed"}
+    assert set(summary["interaction"]) == {"p", "proposed", BEYOND}
     m = read_json(out / "fig7a" / "p" / "metrics.json")
     assert m["scenario"] == "fig7a" and m["controller"] == "p" and m["plant"] == "rig"
     assert set(m["whole"]) == {"e_f", "e_x"} and set(m["steady"]) == {"e_f", "e_x"}
@@ -107,11 +116,52 @@ def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
     assert man["scenario"] == "fig7a" and man["seed"] == 0
 
 
+def test_the_row_beyond_the_paper_is_in_every_table_and_runs_with_its_options(
+    small: tuple[Path, list[tuple[int, int, str]]],
+) -> None:
+    """proposed-aw-shape: its own runs (the proposed controller with anti-windup and shaping,
+    as the manifest and controller.json say), its own rows in metrics.json, summary.md and
+    report.html under its label, its own evidence lines, and no part in any verdict."""
+    out, _ = small
+    summary: Any = read_json(out / "metrics.json")
+    rows = [m for m in summary["runs"] if m["controller"] == BEYOND]
+    assert {m["scenario"] for m in rows} == {"fig7a", "fig8a", "fig7a-F-only", "fig7a-x-only"}
+    assert all(m["variant"] == {"viscous_only": False, "anti_windup": True, "shaping": True}
+               for m in rows)  # fmt: skip
+    paper = [m for m in summary["runs"] if m["controller"] != BEYOND]
+    assert all("shaping" not in m["variant"] for m in paper)  # as written before the option
+    assert BEYOND in summary["transient_invariance"] and BEYOND not in summary["linear"]
+    for sc in ("fig7a", "fig8a", "fig7a-F-only"):
+        man = read_json(out / sc / BEYOND / "manifest.json")
+        assert man["controller"] == "proposed" and man["anti_windup"] is True
+        assert man["shaping"]["rate_x"] > 0 and man["group"] in ("paper", "interaction")
+        ctrl: Any = read_json(out / sc / BEYOND / "controller.json")
+        assert ctrl["anti_windup"] is True and ctrl["shaping"]["tau_x"] > 0
+    plain = read_json(out / "fig8a" / "proposed" / "manifest.json")
+    assert plain["anti_windup"] is False and plain["shaping"] is None
+    md = (out / "summary.md").read_text(encoding="utf-8")
+    assert f"| fig8a | {BEYOND_LABEL} |" in md and f"{BEYOND_LABEL}, not in the verdict" in md
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert f"<td>fig8a</td><td>{BEYOND_LABEL}</td>" in html and "not in the verdict" in html
+    # The verdicts are those of the paper's controllers alone, value for value.
+    rec = ReproduceSummary.from_dict(
+        summary, lambda n: load_scenario(next((out / n).glob("*/scenario.toml")))
+    )
+    alone = replace(
+        rec,
+        runs=tuple(r for r in rec.runs if r.controller != BEYOND),
+        interaction={c: v for c, v in rec.interaction.items() if c != BEYOND},
+        transient_invariance={c: v for c, v in rec.transient_invariance.items() if c != BEYOND},
+    )
+    assert evaluate_claims(alone) == rec.claims
+    assert all(BEYOND not in json.dumps(c) for c in summary["claims"])
+
+
 def test_progress_counts_every_run(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
     _, calls = small
     n = calls[0][1]
     assert [c[0] for c in calls] == list(range(1, n + 1)) and all(c[1] == n for c in calls)
-    assert len({c[2] for c in calls}) == n == 4 + 4 + 2
+    assert len({c[2] for c in calls}) == n == 6 + 6 + 2
 
 
 def test_rebuild_does_not_simulate(
@@ -259,7 +309,7 @@ def test_end_to_end_reproduce_pins_the_verdicts(tmp_path: Path) -> None:
         cmd = [sys.executable, "-c", code, "--out", str(out)]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert "[32/32]" in res.stderr
+    assert "[42/42]" in res.stderr
     summary = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
     v = {c["id"]: c for c in summary["claims"]}
     # What the virtual rig supports ...
@@ -530,3 +580,28 @@ def test_a_reproduction_that_cannot_run_is_refused_before_it_is_announced(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.usefixtures("fast_figures")
+def test_the_row_beyond_the_paper_is_in_by_default_and_left_out_on_request(
+    tmp_path: Path,
+) -> None:
+    """Without --controllers the reproduction has the four rows; --no-beyond, or a
+    --controllers list without proposed-aw-shape, leaves that row out."""
+    ctrls: dict[str, list[str]] = {}
+    for name, extra in (("default", ()), ("no-beyond", ("--no-beyond",)),
+                        ("list", ("--controllers", "p,proposed"))):  # fmt: skip
+        out = tmp_path / name
+        assert _tiny(out, *extra)[0] == 0
+        ctrls[name] = [r["controller"] for r in read_json(out / "metrics.json")["runs"]]
+    assert ctrls["default"] == ["p", "noninteracting", "proposed", BEYOND]
+    assert ctrls["no-beyond"] == ["p", "noninteracting", "proposed"]
+    assert ctrls["list"] == ["p", "proposed"]
+    # `pneutrack report` on the row's own run directory keeps the row's name (and label), so
+    # the tree's report afterwards is the one the reproduction wrote.
+    out = tmp_path / "default"
+    before = read_json(out / "metrics.json")
+    assert cli.main(["report", str(out / "fig10b" / BEYOND), "--no-figures"]) == 0
+    assert read_json(out / "fig10b" / BEYOND / "metrics.json")["controller"] == BEYOND
+    assert BEYOND_LABEL in (out / "fig10b" / BEYOND / "report.html").read_text(encoding="utf-8")
+    assert rebuild(out, jobs=1, figures=False).to_dict() == before
