@@ -537,8 +537,11 @@ def test_export_design_shape(name: str) -> None:
     assert out["inputs"] == ["F_ref", "x_ref", "F", "x"]
     assert out["outputs"] == ["u_a", "u_b"]
     assert set(out["continuous"]) == {"A", "B", "C", "D"}
-    assert set(out["discrete"]) == {"Ts", "method", "A", "B", "C", "D", "u_max", "anti_windup", "L"}
+    assert set(out["discrete"]) == {
+        "Ts", "method", "A", "B", "C", "D", "u_max", "anti_windup", "L", "shaping",
+    }  # fmt: skip
     assert out["discrete"]["anti_windup"] is False and not np.any(out["discrete"]["L"])
+    assert out["discrete"]["shaping"] is None
     assert set(out["derived"]) == {"eta", "K_E", "beta", "alpha", "h", "g"}
     assert len(out["derived"]["h"]) == 3 and len(out["derived"]["g"]) == 5
     ctrl = build_controller(TABLE1, name)

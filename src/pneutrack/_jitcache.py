@@ -25,6 +25,7 @@ KERNEL_SOURCES = (
     "plant/packed.py",
     "plant/valves.py",
     "plant/kernels.py",
+    "shaping.py",
     "discrete.py",
     "sensors.py",
     "sampled.py",
