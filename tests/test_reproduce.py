@@ -590,13 +590,15 @@ def test_the_row_beyond_the_paper_is_in_by_default_and_left_out_on_request(
     --controllers list without proposed-aw-shape, leaves that row out."""
     ctrls: dict[str, list[str]] = {}
     for name, extra in (("default", ()), ("no-beyond", ("--no-beyond",)),
-                        ("list", ("--controllers", "p,proposed"))):  # fmt: skip
+                        ("list", ("--controllers", "p,proposed")),
+                        ("only", ("--controllers", BEYOND))):  # fmt: skip
         out = tmp_path / name
         assert _tiny(out, *extra)[0] == 0
         ctrls[name] = [r["controller"] for r in read_json(out / "metrics.json")["runs"]]
     assert ctrls["default"] == ["p", "noninteracting", "proposed", BEYOND]
     assert ctrls["no-beyond"] == ["p", "noninteracting", "proposed"]
     assert ctrls["list"] == ["p", "proposed"]
+    assert ctrls["only"] == [BEYOND]  # the design figures then show its feedback, proposed's
     # `pneutrack report` on the row's own run directory keeps the row's name (and label), so
     # the tree's report afterwards is the one the reproduction wrote.
     out = tmp_path / "default"

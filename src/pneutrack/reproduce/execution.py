@@ -27,6 +27,7 @@ from pneutrack.report.summary import (
     RunRecord,
     controller_order,
     is_beyond,
+    row_base,
 )
 from pneutrack.reproduce.output import staged
 from pneutrack.reproduce.planning import RunSpec, plan
@@ -226,10 +227,17 @@ def overlay(
 
 
 def paper_controllers(rows: Iterable[str]) -> list[str]:
-    """The paper's controllers among ``rows``, in order: what the design figures and the
-    linear loops are drawn for (the row beyond the paper has the proposed controller's
-    feedback, and its shaper, a rate limit, has no frequency response)."""
+    """The paper's controllers among ``rows``, in order: the linear loops' table (the row
+    beyond the paper has the proposed controller's loop; its shaper, a rate limit, has no
+    frequency response)."""
     return sorted({r for r in rows if not is_beyond(r)}, key=controller_order)
+
+
+def design_controllers(rows: Iterable[str]) -> list[str]:
+    """The controllers whose frequency responses the design figures draw: the paper's
+    controller each row is built on ('proposed' for the row beyond the paper, whose
+    feedback it is), so a reproduction of that row alone still has its figures."""
+    return sorted({row_base(r) for r in rows}, key=controller_order)
 
 
 def design_figures(out: str, rig: RigParams, controllers: Sequence[str], svg: bool = False) -> str:
@@ -380,11 +388,13 @@ def _run_all(
         warm_up(rig, plant)  # once, before the workers fork (they inherit the kernels)
     ex = pool(n_jobs)
     outcomes: list[RunOutcome] = []
-    ctrls = paper_controllers(s.row for s in specs)
+    rows = [s.row for s in specs]
     try:
         # The design figures need no run: start them first so they overlap the runs.
-        side: list[Future[str]] = [submit(ex, design_figures, str(outp), rig, ctrls, svg)]
-        lin_fut = submit(ex, linear_loops, rig, ctrls)
+        side: list[Future[str]] = [
+            submit(ex, design_figures, str(outp), rig, design_controllers(rows), svg)
+        ]
+        lin_fut = submit(ex, linear_loops, rig, paper_controllers(rows))
         left: dict[str, int] = {}
         for s in specs:
             left[s.scenario.name] = left.get(s.scenario.name, 0) + 1

@@ -26,9 +26,9 @@ from pneutrack.errors import ParameterError
 from pneutrack.params import RigParams, load_rig
 from pneutrack.report.summary import Group, ReproduceSummary, RunRecord, controller_order
 from pneutrack.reproduce.execution import (
+    design_controllers,
     design_figures,
     overlay,
-    paper_controllers,
     pool,
     record_of,
     run_figure,
@@ -205,7 +205,7 @@ def _figures(
                 svg,
             )  # fmt: skip
         )
-    ctrls = paper_controllers(r.controller for r in records)
+    ctrls = design_controllers(r.controller for r in records)
     futs.append(submit(ex, design_figures, str(out), rig, ctrls, svg))
     for f in futs:
         f.result()
