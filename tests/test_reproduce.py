@@ -101,8 +101,10 @@ def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
         "report.html",
         "fig7a/overlay.png",
         "figures/decoupling.png",
+        "figures/robustness.png",
     ):
         assert (out / f).is_file(), f
+    assert 'alt="loops broken at the plant input"' in (out / "report.html").read_text(encoding="utf-8")
     summary = read_json(out / "metrics.json")
     assert {(m["scenario"], m["controller"]) for m in summary["runs"]} >= {
         ("fig7a", "p"),

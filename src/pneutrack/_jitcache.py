@@ -27,7 +27,6 @@ KERNEL_SOURCES = (
     "plant/kernels.py",
     "shaping.py",
     "discrete.py",
-    "shaping.py",
     "sensors.py",
     "sampled.py",
     "sim.py",

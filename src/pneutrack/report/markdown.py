@@ -218,6 +218,8 @@ def markdown(summary: ReproduceSummary) -> str:
     lines += [
         "- [controllers' frequency responses](figures/controllers.png)",
         "- [closed loops with H(s): decoupling](figures/decoupling.png)",
+        "- [loops broken at the plant input: Bode and singular values of S, T]"
+        "(figures/robustness.png)",
         "",
         f"Per-run figures, logs and metrics: `<scenario>/<controller>/` (`{BEYOND}` for the "
         "row beyond the paper).",

@@ -35,7 +35,9 @@ from pneutrack.reproduce.summary import StepResponses, linear_loops, step_respon
 from pneutrack.results import SimResult, save_run, write_json
 
 if TYPE_CHECKING:
+    from pneutrack.design import Design
     from pneutrack.discrete import StateSpaceController
+    from pneutrack.lti import LoopResponse
     from pneutrack.plant import Plant
 
 __all__ = [
@@ -262,7 +264,24 @@ def design_figures(out: str, rig: RigParams, controllers: Sequence[str], svg: bo
         fdir / "decoupling",
         svg=svg,
     )
+    fg.save(fg.robustness_figure(_loop_responses(d, controllers)), fdir / "robustness", svg=svg)
     return str(fdir)
+
+
+def _loop_responses(d: Design, controllers: Sequence[str]) -> list[LoopResponse]:
+    """Each controller's loop broken at the plant input, with H(s) and, if the virtual rig
+    has an operating point, with its linearization (docs/robustness.md)."""
+    from pneutrack.errors import ParameterError
+    from pneutrack.robustness_curves import loop_response
+
+    out: list[LoopResponse] = []
+    for c in controllers:
+        out.append(loop_response(d, c, "H"))
+        try:
+            out.append(loop_response(d, c, "rig"))
+        except ParameterError:
+            pass  # no operating point: the margins' JSON says why
+    return out
 
 
 def warm_up(rig: RigParams, plant: str) -> None:
