@@ -79,7 +79,7 @@ def test_html_is_self_contained(tree: Path) -> None:
     assert refs and all(r.startswith("data:image/png;base64,") or r.startswith("#") for r in refs)
     assert not re.search(r"https?://", html)
     assert "url(" not in html and "@import" not in html
-    n_png = len(list(tree.glob("*/overlay.png"))) + len(list(tree.glob("*/*/figure.png"))) + 2
+    n_png = len(list(tree.glob("*/overlay.png"))) + len(list(tree.glob("*/*/figure.png"))) + 3
     assert html.count("<img ") == n_png
 
 

@@ -104,7 +104,8 @@ def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
         "figures/robustness.png",
     ):
         assert (out / f).is_file(), f
-    assert 'alt="loops broken at the plant input"' in (out / "report.html").read_text(encoding="utf-8")
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert 'alt="loops broken at the plant input"' in html
     summary = read_json(out / "metrics.json")
     assert {(m["scenario"], m["controller"]) for m in summary["runs"]} >= {
         ("fig7a", "p"),

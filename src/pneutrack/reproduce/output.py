@@ -38,7 +38,9 @@ SUMMARY = "metrics.json"
 _TOP_FILES = frozenset({SUMMARY, "summary.md", "report.html"})
 _FIGURES = ("png", "svg")
 _SCENARIO_FILES = frozenset(
-    f"{stem}.{ext}" for stem in ("overlay", "controllers", "decoupling") for ext in _FIGURES
+    f"{stem}.{ext}"
+    for stem in ("overlay", "controllers", "decoupling", "robustness")
+    for ext in _FIGURES
 )
 _RUN_FILES = frozenset(
     {"rig.toml", "scenario.toml", "controller.json", "log.csv", "manifest.json", "metrics.json"}
@@ -80,10 +82,10 @@ def foreign_files(d: Path) -> list[str]:
     """Entries under ``d`` (relative paths, sorted) that no reproduction writes.
 
     A reproduction writes ``metrics.json``, ``summary.md`` and ``report.html`` at the top,
-    figures (``overlay``, ``controllers``, ``decoupling``; PNG or SVG) one level down, and
-    run directories (:mod:`pneutrack.results` plus ``metrics.json`` and ``figure.*``) two
-    levels down (and ``report.html``, which ``pneutrack report`` writes into a run directory).
-    Symbolic links and anything deeper are foreign.
+    figures (``overlay``, ``controllers``, ``decoupling``, ``robustness``; PNG or SVG) one
+    level down, and run directories (:mod:`pneutrack.results` plus ``metrics.json`` and
+    ``figure.*``) two levels down (and ``report.html``, which ``pneutrack report`` writes
+    into a run directory). Symbolic links and anything deeper are foreign.
     """
     found: list[str] = []
     levels = (_TOP_FILES, _SCENARIO_FILES, _RUN_FILES)
