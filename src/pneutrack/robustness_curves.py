@@ -12,14 +12,17 @@ singular values of S_in and T_in bound what every simultaneous perturbation does
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from pneutrack._types import Array
 from pneutrack.design import Design, assemble, check_name
+from pneutrack.errors import ParameterError
 from pneutrack.lti import LoopResponse
 from pneutrack.robustness import feedback_part, frequency_matrix, plant_model
 
-__all__ = ["loop_response", "DEFAULT_OMEGA"]
+__all__ = ["loop_response", "loop_responses", "DEFAULT_OMEGA"]
 
 #: Frequencies of the figures [rad/s]: 0.1 to 1e4, 60 points per decade.
 DEFAULT_OMEGA = np.logspace(-1, 4, 301)
@@ -57,3 +60,16 @@ def loop_response(
         sigma_S=np.asarray(np.linalg.svd(S, compute_uv=False), dtype=np.float64),
         sigma_T=np.asarray(np.linalg.svd(T, compute_uv=False), dtype=np.float64),
     )
+
+
+def loop_responses(d: Design, controllers: Sequence[str]) -> list[LoopResponse]:
+    """:func:`loop_response` of each controller with H(s) and, if the virtual rig has an
+    operating point, with its linearization (otherwise the robustness section says why)."""
+    out: list[LoopResponse] = []
+    for name in controllers:
+        out.append(loop_response(d, name, "H"))
+        try:
+            out.append(loop_response(d, name, "rig"))
+        except ParameterError:
+            pass
+    return out

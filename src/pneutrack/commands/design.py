@@ -67,16 +67,10 @@ def write_robustness_figure(rig: RigParams, name: str, out: str) -> str:
     from pathlib import Path
 
     from pneutrack.design import design
-    from pneutrack.errors import ParameterError
     from pneutrack.report import figures as fg
-    from pneutrack.robustness_curves import loop_response
+    from pneutrack.robustness_curves import loop_responses
 
-    d = design(rig)
-    responses = [loop_response(d, name, "H")]
-    try:
-        responses.append(loop_response(d, name, "rig"))
-    except ParameterError:
-        pass  # no operating point for the virtual rig: the section above says why
+    responses = loop_responses(design(rig), [name])
     paths = fg.save(fg.robustness_figure(responses), Path(out) / "robustness")
     return str(paths["png"])
 

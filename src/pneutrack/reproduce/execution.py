@@ -35,9 +35,7 @@ from pneutrack.reproduce.summary import StepResponses, linear_loops, step_respon
 from pneutrack.results import SimResult, save_run, write_json
 
 if TYPE_CHECKING:
-    from pneutrack.design import Design
     from pneutrack.discrete import StateSpaceController
-    from pneutrack.lti import LoopResponse
     from pneutrack.plant import Plant
 
 __all__ = [
@@ -248,6 +246,7 @@ def design_figures(out: str, rig: RigParams, controllers: Sequence[str], svg: bo
     from pneutrack.loops import frequency_response
     from pneutrack.lti import eval_diag
     from pneutrack.report import figures as fg
+    from pneutrack.robustness_curves import loop_responses
 
     w = np.logspace(-1, 3, 300)
     d = design(rig)
@@ -264,24 +263,9 @@ def design_figures(out: str, rig: RigParams, controllers: Sequence[str], svg: bo
         fdir / "decoupling",
         svg=svg,
     )
-    fg.save(fg.robustness_figure(_loop_responses(d, controllers)), fdir / "robustness", svg=svg)
+    lrs = loop_responses(d, controllers)
+    fg.save(fg.robustness_figure(lrs), fdir / "robustness", svg=svg)
     return str(fdir)
-
-
-def _loop_responses(d: Design, controllers: Sequence[str]) -> list[LoopResponse]:
-    """Each controller's loop broken at the plant input, with H(s) and, if the virtual rig
-    has an operating point, with its linearization (docs/robustness.md)."""
-    from pneutrack.errors import ParameterError
-    from pneutrack.robustness_curves import loop_response
-
-    out: list[LoopResponse] = []
-    for c in controllers:
-        out.append(loop_response(d, c, "H"))
-        try:
-            out.append(loop_response(d, c, "rig"))
-        except ParameterError:
-            pass  # no operating point: the margins' JSON says why
-    return out
 
 
 def warm_up(rig: RigParams, plant: str) -> None:
