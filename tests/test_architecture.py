@@ -35,8 +35,9 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("closed loops", frozenset({"loops"})),
     ("robustness", frozenset({"robustness"})),
     ("robustness curves", frozenset({"robustness_curves"})),
-    ("reference shaping", frozenset({"shaping"})),
+    ("reference shaping and friction compensation", frozenset({"shaping", "friction"})),
     ("discrete controller", frozenset({"discrete"})),
+    ("controller as data", frozenset({"export"})),
     ("running a loop", frozenset({"sim", "rig"})),
     ("metrics", frozenset({"metrics"})),
     ("report", frozenset({"report"})),
@@ -49,7 +50,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
 # run reads results, never the machinery that produced them.
 MACHINERY = (
     "plant", "linear", "sampled", "design", "loops", "robustness", "robustness_curves",
-    "shaping", "discrete",
+    "shaping", "friction", "discrete",
 )  # fmt: skip
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset(
     {("metrics", m) for m in MACHINERY}

@@ -138,6 +138,7 @@ def test_design_export_shape(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         ("", ["--duration", "0"], "--duration"),
         ("", ["--duration", "-3"], "--duration"),
         ("", ["--controller", "pid"], "--controller"),
+        ("", ["--friction-comp"], "friction compensation is for the proposed controller"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(

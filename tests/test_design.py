@@ -21,8 +21,9 @@ from hypothesis import strategies as st
 from pneutrack._types import CONTROLLERS
 from pneutrack.commands.design import describe_design
 from pneutrack.design import Design, continuous_controller, design, realization_report, realize
-from pneutrack.discrete import build_controller, export_design
+from pneutrack.discrete import build_controller
 from pneutrack.errors import DesignError
+from pneutrack.export import export_design
 from pneutrack.linear import H_eval, H_tf, linearize, plant_ss
 from pneutrack.loops import closed_loop, closed_loop_check, sampled_closed_loop
 from pneutrack.lti import eval_diag, eval_matrix
@@ -539,9 +540,11 @@ def test_export_design_shape(name: str) -> None:
     assert set(out["continuous"]) == {"A", "B", "C", "D"}
     assert set(out["discrete"]) == {
         "Ts", "method", "A", "B", "C", "D", "u_max", "anti_windup", "L", "shaping",
+        "friction_comp",
     }  # fmt: skip
     assert out["discrete"]["anti_windup"] is False and not np.any(out["discrete"]["L"])
     assert out["discrete"]["shaping"] is None
+    assert out["discrete"]["friction_comp"] is None
     assert set(out["derived"]) == {"eta", "K_E", "beta", "alpha", "h", "g"}
     assert len(out["derived"]["h"]) == 3 and len(out["derived"]["g"]) == 5
     ctrl = build_controller(TABLE1, name)

@@ -58,8 +58,8 @@ def test_plan_adds_interaction_and_diagnostic_runs(rig: Any) -> None:
     # interaction halves, and the two diagnostics.
     assert len(keys) == len(set(keys)) == 8 * 4 + 2 * 4 + 2
     assert "fig7a-F-only/p" in keys and "fig8a-viscous-friction/proposed" in keys
-    assert "fig10b/proposed-aw-shape" in keys and "fig7a-x-only/proposed-aw-shape" in keys
-    beyond = next(s for s in specs if s.key == "fig10b/proposed-aw-shape")
+    assert "fig10b/proposed-beyond" in keys and "fig7a-x-only/proposed-beyond" in keys
+    beyond = next(s for s in specs if s.key == "fig10b/proposed-beyond")
     assert (beyond.controller, beyond.anti_windup, beyond.shaping) == ("proposed", True, True)
     aw = next(s for s in specs if s.key == "fig8a-anti-windup/proposed")
     assert (aw.anti_windup, aw.shaping) == (True, False)  # the diagnostic, as it was
@@ -122,17 +122,20 @@ def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
 def test_the_row_beyond_the_paper_is_in_every_table_and_runs_with_its_options(
     small: tuple[Path, list[tuple[int, int, str]]],
 ) -> None:
-    """proposed-aw-shape: its own runs (the proposed controller with anti-windup and shaping,
-    as the manifest and controller.json say), its own rows in metrics.json, summary.md and
-    report.html under its label, its own evidence lines, and no part in any verdict."""
+    """proposed-beyond: its own runs (the proposed controller with anti-windup, shaping and
+    friction compensation, as the manifest and controller.json say), its own rows in
+    metrics.json, summary.md and report.html under its label, its own evidence lines, and
+    no part in any verdict."""
     out, _ = small
     summary: Any = read_json(out / "metrics.json")
     rows = [m for m in summary["runs"] if m["controller"] == BEYOND]
     assert {m["scenario"] for m in rows} == {"fig7a", "fig8a", "fig7a-F-only", "fig7a-x-only"}
-    assert all(m["variant"] == {"viscous_only": False, "anti_windup": True, "shaping": True}
+    assert all(m["variant"] == {"viscous_only": False, "anti_windup": True, "shaping": True,
+                                "friction_comp": True}
                for m in rows)  # fmt: skip
     paper = [m for m in summary["runs"] if m["controller"] != BEYOND]
-    assert all("shaping" not in m["variant"] for m in paper)  # as written before the option
+    # as written before the options existed
+    assert all("shaping" not in m["variant"] and "friction_comp" not in m["variant"] for m in paper)
     assert BEYOND in summary["transient_invariance"] and BEYOND not in summary["linear"]
     for sc in ("fig7a", "fig8a", "fig7a-F-only"):
         man = read_json(out / sc / BEYOND / "manifest.json")
@@ -140,8 +143,10 @@ def test_the_row_beyond_the_paper_is_in_every_table_and_runs_with_its_options(
         assert man["shaping"]["rate_x"] > 0 and man["group"] in ("paper", "interaction")
         ctrl: Any = read_json(out / sc / BEYOND / "controller.json")
         assert ctrl["anti_windup"] is True and ctrl["shaping"]["tau_x"] > 0
+        assert man["friction_comp"]["F_s"] > 0 and ctrl["friction_comp"]["F_s"] > 0
     plain = read_json(out / "fig8a" / "proposed" / "manifest.json")
     assert plain["anti_windup"] is False and plain["shaping"] is None
+    assert plain["friction_comp"] is None
     md = (out / "summary.md").read_text(encoding="utf-8")
     assert f"| fig8a | {BEYOND_LABEL} |" in md and f"{BEYOND_LABEL}, not in the verdict" in md
     html = (out / "report.html").read_text(encoding="utf-8")
@@ -590,7 +595,7 @@ def test_the_row_beyond_the_paper_is_in_by_default_and_left_out_on_request(
     tmp_path: Path,
 ) -> None:
     """Without --controllers the reproduction has the four rows; --no-beyond, or a
-    --controllers list without proposed-aw-shape, leaves that row out."""
+    --controllers list without proposed-beyond, leaves that row out."""
     ctrls: dict[str, list[str]] = {}
     for name, extra in (("default", ()), ("no-beyond", ("--no-beyond",)),
                         ("list", ("--controllers", "p,proposed")),
@@ -610,3 +615,23 @@ def test_the_row_beyond_the_paper_is_in_by_default_and_left_out_on_request(
     assert read_json(out / "fig10b" / BEYOND / "metrics.json")["controller"] == BEYOND
     assert BEYOND_LABEL in (out / "fig10b" / BEYOND / "report.html").read_text(encoding="utf-8")
     assert rebuild(out, jobs=1, figures=False).to_dict() == before
+
+
+def test_rows_are_named_by_what_ran() -> None:
+    """The row beyond the paper needs all three options; the proposed controller with
+    shaping but not all of them (an earlier release's row) is named by its options and
+    never passes for the paper's controller or for this release's row."""
+    from pneutrack.report.summary import BEYOND_VARIANT, Variant, row_of
+
+    assert row_of("proposed", BEYOND_VARIANT) == BEYOND
+    assert row_of("proposed", Variant(anti_windup=True, shaping=True)) == "proposed-aw-shape"
+    assert row_of("proposed", Variant(friction_comp=True)) == "proposed-fc"
+    assert row_of("proposed", Variant(anti_windup=True)) == "proposed"  # the diagnostic run
+    assert row_of("p", Variant()) == "p"
+    assert Variant(anti_windup=True).to_dict() == {"viscous_only": False, "anti_windup": True}
+    from pneutrack.report.summary import is_beyond, row_base, row_label
+
+    assert row_base("proposed-aw-shape") == "proposed" and is_beyond("proposed-aw-shape")
+    assert row_label("proposed-aw-shape") == "proposed + anti-windup + shaping (beyond the paper)"
+    assert row_label(BEYOND) == BEYOND_LABEL and row_base(BEYOND) == "proposed"
+    assert row_base("fig7a-x-only") == "fig7a-x-only" and not is_beyond("proposed")

@@ -130,7 +130,7 @@ def test_paper_sines_are_untouched_and_fig8_steps_no_longer_saturate() -> None:
 
 
 def test_the_design_export_carries_the_shaping_and_none_when_off() -> None:
-    from pneutrack.discrete import export_design
+    from pneutrack.export import export_design
 
     rig = RigParams()
     on = export_design(rig, "proposed", shaping=True)["discrete"]

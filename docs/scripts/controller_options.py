@@ -4,7 +4,7 @@
     python docs/scripts/controller_options.py --friction 2   # F_c and F_s doubled
 
 Prints the markdown table of docs/controller-options.md: for the proposed controller
-with every combination of --anti-windup and --shape-refs, the Fig. 8 steps (overshoot,
+with each option alone and all three together, the Fig. 8 steps (overshoot,
 steady error statistics over the scenario's steady window, valve saturation), the
 single-channel halves of the Fig. 7/8 steps (interaction), and the Fig. 10 sines (whole-run
 RMS). Metrics are the reproduction's own (pneutrack.metrics); seed 0.
@@ -25,10 +25,11 @@ from pneutrack.scenarios import Scenario, load_scenario
 from pneutrack.sim import simulate
 
 OPTIONS = (
-    ("paper (all off)", False, False),
-    ("--anti-windup", True, False),
-    ("--shape-refs", False, True),
-    ("--anti-windup --shape-refs", True, True),
+    ("paper (all off)", False, False, False),
+    ("--anti-windup", True, False, False),
+    ("--shape-refs", False, True, False),
+    ("--friction-comp", False, False, True),
+    ("all three", True, True, True),
 )
 
 
@@ -39,14 +40,22 @@ def _f(v: float | None) -> float:
     return float(v)
 
 
-def measure(rig: RigParams, anti_windup: bool, shaping: bool) -> dict[str, float]:
+def measure(
+    rig: RigParams, anti_windup: bool, shaping: bool, friction_comp: bool, estimate: float = 1.0
+) -> dict[str, float]:
+    """The table's column of one option set; the controller's rig file has its breakaway
+    force F_s scaled by ``estimate`` (what friction compensation is sized from)."""
+    ctrl_rig = rig.with_overrides(friction={"F_s": rig.friction.F_s * estimate})
     plant = make_plant(rig, "rig")
     out: dict[str, float] = {}
     u_max = rig.valve.u_max
 
     def run(scenario: str | Scenario) -> RunMetrics:
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-        ctrl = build_controller(rig, "proposed", anti_windup=anti_windup, shaping=shaping)
+        ctrl = build_controller(
+            ctrl_rig, "proposed", anti_windup=anti_windup, shaping=shaping,
+            friction_comp=friction_comp,
+        )  # fmt: skip
         res = simulate(plant, ctrl, sc.references(rig), seed=0)
         return run_metrics(
             res, steps=sc.steps, steady=sc.steady, scenario=sc.name,
@@ -80,6 +89,10 @@ def measure(rig: RigParams, anti_windup: bool, shaping: bool) -> dict[str, float
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--friction", type=float, default=1.0, help="scale F_c and F_s by this")
+    ap.add_argument(
+        "--estimate", type=float, default=1.0,
+        help="scale the controller's F_s estimate by this (friction compensation's sizing)",
+    )  # fmt: skip
     args = ap.parse_args()
     rig = RigParams()
     if args.friction != 1.0:
@@ -88,9 +101,12 @@ def main() -> None:
             friction={"F_s": rig.friction.F_s * args.friction},
         )
     t0 = time.perf_counter()
-    cols = [measure(rig, aw, sh) for _, aw, sh in OPTIONS]
-    print(f"rig: F_c = {rig.paper.F_c:g} N, F_s = {rig.friction.F_s:g} N; proposed controller\n")
-    print("| quantity | " + " | ".join(label for label, _, _ in OPTIONS) + " |")
+    cols = [measure(rig, aw, sh, fc, args.estimate) for _, aw, sh, fc in OPTIONS]
+    print(
+        f"rig: F_c = {rig.paper.F_c:g} N, F_s = {rig.friction.F_s:g} N; proposed controller; "
+        f"F_s estimate x {args.estimate:g}\n"
+    )
+    print("| quantity | " + " | ".join(label for label, *_ in OPTIONS) + " |")
     print("|---|" + "---|" * len(OPTIONS))
     for key in cols[0]:
         print(f"| {key} | " + " | ".join(f"{c[key]:.3g}" for c in cols) + " |")

@@ -26,6 +26,7 @@ KERNEL_SOURCES = (
     "plant/valves.py",
     "plant/kernels.py",
     "shaping.py",
+    "friction.py",
     "discrete.py",
     "sensors.py",
     "sampled.py",

@@ -48,9 +48,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from pneutrack._types import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, METHODS, Array
-from pneutrack.design import check_name, design, discrete_realization, realize
+from pneutrack._types import METHODS, Array
+from pneutrack.design import check_name, design, discrete_realization
 from pneutrack.errors import DesignError
+from pneutrack.friction import FrictionCompensation, friction_override
 from pneutrack.loops import closed_loop_check
 from pneutrack.params import RigParams
 from pneutrack.shaping import ReferenceShaping, shape_references
@@ -61,7 +62,7 @@ __all__ = [
     "anti_windup_gain",
     "feedback_subspace",
     "build_controller",
-    "export_design",
+    "check_friction_comp",
 ]
 
 
@@ -69,7 +70,8 @@ __all__ = [
 def controller_step(
     S: Array, n: int, u_max: float, xc: Array, w: Array, u: Array, scratch: Array
 ) -> None:  # pragma: no cover - compiled
-    """One controller sample, in place.
+    """One controller sample, in place: :func:`controller_outputs`, then saturation and
+    :func:`controller_update` of the command the controller asked for.
 
     ``S`` is the stacked matrix ``[[A, B, L], [C, D, 0]]`` of shape ``(n + 2, n + 4 + 2)``;
     ``xc`` (n,) is updated, ``u`` (2,) receives the saturated command, ``scratch``
@@ -81,6 +83,16 @@ def controller_step(
     computed four at a time to break the floating-point dependency chain of each dot
     product (about twice as fast inside a compiled loop, benchmarks/bench_controller.py).
     """
+    controller_outputs(S, n, xc, w, scratch)
+    controller_update(S, n, w.shape[0], u_max, xc, scratch[0], scratch[1], u, scratch)
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def controller_outputs(
+    S: Array, n: int, xc: Array, w: Array, scratch: Array
+) -> None:  # pragma: no cover - compiled
+    """Pass 1 of :func:`controller_step`: ``scratch[:2] = C xc + D w`` (the unsaturated
+    command) and ``scratch[2:] = A xc + B w``."""
     p = w.shape[0]
     # Two outputs only (u has shape (2,)): a fallback branch for other sizes costs ~30 %
     # inside compiled loops; _controller_step_generic is the general reference.
@@ -120,11 +132,27 @@ def controller_step(
         scratch[q2] = b2
         scratch[q3] = b3
         r += 4
-    # Pass 2: saturate, then add the anti-windup term L (sat(v) - v) to the state rows.
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def controller_update(
+    S: Array,
+    n: int,
+    p: int,
+    u_max: float,
+    xc: Array,
+    c0: float,
+    c1: float,
+    u: Array,
+    scratch: Array,
+) -> None:  # pragma: no cover - compiled
+    """Pass 2 of :func:`controller_step`: ``u = sat(c)``, then the state rows plus the
+    anti-windup term ``L (u - v)``, v = scratch[:2] the command the controller asked for
+    (c = v except under friction compensation, :mod:`pneutrack.friction`)."""
     a0 = scratch[0]
     a1 = scratch[1]
-    u[0] = u_max if a0 > u_max else (-u_max if a0 < -u_max else a0)
-    u[1] = u_max if a1 > u_max else (-u_max if a1 < -u_max else a1)
+    u[0] = u_max if c0 > u_max else (-u_max if c0 < -u_max else c0)
+    u[1] = u_max if c1 > u_max else (-u_max if c1 < -u_max else c1)
     d0 = u[0] - a0
     d1 = u[1] - a1
     cl = n + p
@@ -178,6 +206,40 @@ def _step_packed(S: Array, mem: Array, w: Array) -> None:  # pragma: no cover - 
     """
     n = S.shape[0] - 2
     controller_step(S, n, mem[0], mem[3 : 3 + n], w, mem[1:3], mem[3 + n :])
+
+
+@njit(cache=True, fastmath=False)
+def controller_step_fc(
+    S: Array,
+    n: int,
+    u_max: float,
+    xc: Array,
+    w: Array,
+    raw_x: float,
+    u: Array,
+    scratch: Array,
+    fc: Array,
+    c: Array,
+) -> None:  # pragma: no cover - compiled
+    """:func:`controller_step` with friction compensation between the controller's command
+    and the saturation (:func:`pneutrack.friction.friction_override`); ``raw_x`` is the
+    unshaped position reference deviation, ``c`` (2,) workspace."""
+    controller_outputs(S, n, xc, w, scratch)
+    friction_override(fc, raw_x, w, scratch[0], scratch[1], c)
+    controller_update(S, n, w.shape[0], u_max, xc, c[0], c[1], u, scratch)
+
+
+@njit(cache=True, fastmath=False)
+def _step_packed_fc(
+    S: Array, mem: Array, sh: Array, fc: Array, c: Array, w: Array
+) -> None:  # pragma: no cover - compiled
+    """:func:`_step_packed` with optional shaping (``sh`` non-empty), then
+    :func:`controller_step_fc`."""
+    raw_x = w[1]
+    if sh.shape[0] > 0:
+        shape_references(sh, w)
+    n = S.shape[0] - 2
+    controller_step_fc(S, n, mem[0], mem[3 : 3 + n], w, raw_x, mem[1:3], mem[3 + n :], fc, c)
 
 
 @njit(cache=True, fastmath=False)
@@ -284,6 +346,10 @@ class StateSpaceController:
         How the continuous design was sampled ('tustin', 'zoh', or 'static').
     shaping : ReferenceShaping, optional
         Shape the references inside the controller (module docstring); None: off.
+    friction : FrictionCompensation, optional
+        Friction compensation (:mod:`pneutrack.friction`); None: off. Its override of the
+        drive command reaches the feedback states through the anti-windup gain, which it
+        therefore switches on.
     """
 
     name: str
@@ -296,6 +362,7 @@ class StateSpaceController:
     anti_windup: bool = False
     method: str = "tustin"
     shaping: ReferenceShaping | None = None
+    friction: FrictionCompensation | None = None
     L: Array = field(init=False, repr=False)
     S: Array = field(init=False, repr=False)
     _xc: Array = field(init=False, repr=False)
@@ -320,7 +387,8 @@ class StateSpaceController:
         if not self.u_max > 0:
             raise DesignError(f"controller {self.name!r}: u_max = {self.u_max!r} must be > 0 V")
         self.A, self.B, self.C, self.D = A, B, C, D
-        self.L = anti_windup_gain(A, C, B[:, 2:4]) if (self.anti_windup and n) else np.zeros((n, 2))
+        aw = self.anti_windup or self.friction is not None
+        self.L = anti_windup_gain(A, C, B[:, 2:4]) if (aw and n) else np.zeros((n, 2))
         S = np.zeros((n + 2, n + 4 + 2))
         S[:n, :n] = A
         S[:n, n : n + 4] = B
@@ -336,6 +404,12 @@ class StateSpaceController:
         self._xc = self._mem[3 : 3 + n]
         self._scratch = self._mem[3 + n :]
         self._sh = self.shaping.state(self.Ts) if self.shaping is not None else np.zeros(0)
+        self._fc = self._fc_fresh()
+        self._c = np.zeros(2)
+
+    def _fc_fresh(self) -> Array:
+        f = self.friction
+        return f.state(self.Ts, self.u_max) if f is not None else np.zeros(0)
 
     def __setattr__(self, name: str, value: object) -> None:
         super().__setattr__(name, value)
@@ -367,6 +441,8 @@ class StateSpaceController:
         self._xc[:] = 0.0
         if self.shaping is not None:
             self._sh[:] = self.shaping.state(self.Ts)
+        if self.friction is not None:
+            self._fc[:] = self._fc_fresh()
         if u0 is None:
             return
         target = np.asarray(u0, dtype=np.float64).reshape(2)
@@ -393,7 +469,9 @@ class StateSpaceController:
         recompilation or a typing error). The returned array is reused by the next call;
         copy it to keep it.
         """
-        if self.shaping is None:
+        if self.friction is not None:
+            _step_packed_fc(self.S, self._mem, self._sh, self._fc, self._c, w)
+        elif self.shaping is None:
             _step_packed(self.S, self._mem, w)
         else:
             _step_packed_shaped(self.S, self._mem, self._sh, w)
@@ -404,6 +482,12 @@ class StateSpaceController:
         """The shaper's state vector for the compiled simulator (empty when off); shared."""
         return self._sh
 
+    @property
+    def friction_state(self) -> Array:
+        """Friction compensation's state vector for the compiled simulator (empty when off);
+        shared. ``friction_state[pneutrack.friction.FC_MODE]`` is its mode."""
+        return self._fc
+
     def to_dict(self) -> dict[str, object]:
         """Matrices and settings as plain lists (JSON ready)."""
         return {
@@ -413,6 +497,7 @@ class StateSpaceController:
             "u_max": self.u_max,
             "anti_windup": self.anti_windup,
             "shaping": self.shaping.to_dict() if self.shaping is not None else None,
+            "friction_comp": self.friction.to_dict() if self.friction is not None else None,
             "A": self.A.tolist(),
             "B": self.B.tolist(),
             "C": self.C.tolist(),
@@ -425,6 +510,15 @@ class StateSpaceController:
 # ----------------------------------------------------------------------------------------
 
 
+def check_friction_comp(name: str) -> None:
+    """Refuse friction compensation for a controller other than 'proposed'."""
+    if name != "proposed":
+        raise DesignError(
+            f"friction compensation is for the proposed controller, not {name!r} "
+            "(the others have no integrator that hunts)"
+        )
+
+
 def build_controller(
     rig: RigParams,
     name: str,
@@ -432,6 +526,7 @@ def build_controller(
     method: str = "tustin",
     anti_windup: bool = False,
     shaping: bool | ReferenceShaping = False,
+    friction_comp: bool | FrictionCompensation = False,
     check: bool = True,
 ) -> StateSpaceController:
     """The sampled controller ``name`` ready to step, at ``rig.timing.Ts``.
@@ -449,6 +544,11 @@ def build_controller(
         Reference shaping inside the controller (module docstring): True derives the
         rates and time constants from the rig (:meth:`ReferenceShaping.derive`); an
         addition to the paper, off in the faithful reproduction.
+    friction_comp : bool or FrictionCompensation
+        Friction compensation (:mod:`pneutrack.friction`): True derives it from the rig
+        file (:meth:`FrictionCompensation.derive`); it needs a controller with states and
+        switches the anti-windup gain on. An addition to the paper, off in the faithful
+        reproduction.
     check : bool
         Run :func:`pneutrack.loops.closed_loop_check` (default) and refuse a design that
         fails it. The check is cached per design, so it runs once per distinct rig,
@@ -467,6 +567,8 @@ def build_controller(
         Unknown name or method; the continuous or sampled closed loop is not stable.
     """
     check_name(name)
+    if friction_comp is not False:
+        check_friction_comp(name)
     if method not in METHODS:
         raise DesignError(f"unknown discretization method {method!r}: allowed {', '.join(METHODS)}")
     d = design(rig)
@@ -488,54 +590,9 @@ def build_controller(
             if shaping is True
             else (shaping if isinstance(shaping, ReferenceShaping) else None)
         ),
+        friction=(
+            FrictionCompensation.derive(rig)
+            if friction_comp is True
+            else (friction_comp if isinstance(friction_comp, FrictionCompensation) else None)
+        ),
     )
-
-
-def export_design(
-    rig: RigParams,
-    name: str,
-    method: str = "tustin",
-    anti_windup: bool = False,
-    shaping: bool | ReferenceShaping = False,
-) -> dict[str, object]:
-    """The controller ``name`` as a JSON-ready dict (SI units, deviations from (F0, x0)).
-
-    Shape::
-
-        {"controller", "inputs": ["F_ref", "x_ref", "F", "x"], "outputs": ["u_a", "u_b"],
-         "continuous": {"A", "B", "C", "D"},
-         "discrete": {"Ts", "method", "A", "B", "C", "D", "u_max", "anti_windup", "L",
-                      "shaping": null or {"rate_F", "rate_x", "tau_F", "tau_x"}},
-         "derived": {"eta", "K_E", "beta", "alpha", "h": [h2, h1, h0], "g": [g4, ..., g0]}}
-
-    ``anti_windup`` does not change (A, B, C, D); the saturation ``u_max`` [V] and the
-    anti-windup gain ``L`` (n, 2) of ``x+ = A x + B w + L (sat(u) - u)`` (zeros when off)
-    complete the discrete controller beyond the required keys.
-
-    Raises
-    ------
-    DesignError
-        Unknown name or method, or the design fails :func:`pneutrack.loops.closed_loop_check`.
-    """
-    d = design(rig)
-    ctrl = build_controller(rig, name, method=method, anti_windup=anti_windup, shaping=shaping)
-    r = realize(d, name)
-    return {
-        "controller": name,
-        "inputs": list(CONTROLLER_INPUTS),
-        "outputs": list(CONTROLLER_OUTPUTS),
-        "continuous": {"A": r.A.tolist(), "B": r.B.tolist(), "C": r.C.tolist(), "D": r.D.tolist()},
-        "discrete": {
-            "Ts": ctrl.Ts,
-            "method": method,
-            "A": ctrl.A.tolist(),
-            "B": ctrl.B.tolist(),
-            "C": ctrl.C.tolist(),
-            "D": ctrl.D.tolist(),
-            "u_max": ctrl.u_max,
-            "anti_windup": ctrl.anti_windup,
-            "L": ctrl.L.tolist(),
-            "shaping": ctrl.shaping.to_dict() if ctrl.shaping is not None else None,
-        },
-        "derived": d.derived(),
-    }

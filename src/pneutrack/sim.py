@@ -30,8 +30,9 @@ import numpy as np
 from numba import njit
 
 from pneutrack._types import CHANNELS, Array
-from pneutrack.discrete import StateSpaceController, controller_step
+from pneutrack.discrete import StateSpaceController, controller_step, controller_step_fc
 from pneutrack.errors import ParameterError, SimulationDiverged
+from pneutrack.friction import FC_MODE, FC_TRIALS, MODE_NAMES
 from pneutrack.plant import I_LOAD_CELL, PAPER, Plant, force, load_cell_force
 from pneutrack.results import SimResult
 from pneutrack.sampled import STATUS_OK, STATUS_TEXT, advance, hold
@@ -39,6 +40,18 @@ from pneutrack.sensors import dac, measure, sensor_model, sensor_noise
 from pneutrack.shaping import shape_references
 
 __all__ = ["simulate"]
+
+
+def _friction_meta(controller: StateSpaceController) -> dict[str, object] | None:
+    """Friction compensation's settings and where it ended (mode, trials), or None."""
+    if controller.friction is None:
+        return None
+    fc = controller.friction_state
+    return {
+        **controller.friction.to_dict(),
+        "final_mode": MODE_NAMES[int(fc[FC_MODE])],
+        "trials": int(fc[FC_TRIALS]),
+    }
 
 
 @njit(cache=True)
@@ -52,6 +65,7 @@ def _loop(
     u_max: float,
     xc: Array,
     sh: Array,
+    fc: Array,
     refs: Array,
     noise: Array,
     op: Array,
@@ -69,6 +83,7 @@ def _loop(
     u = np.zeros(2)
     ua = np.zeros(2)
     scratch = np.zeros(n_c + 2)
+    c = np.zeros(2)
     Ts = h * nsub
     # The load-cell model is tested once, not per sample inside load_cell_force: that test
     # in the loop made the default (Eq. 6) loop 2-3 % slower.
@@ -80,9 +95,13 @@ def _loop(
         w[1] = refs[k, 1] - op[1]
         w[2] = y[0] - op[0]
         w[3] = y[1] - op[1]
+        raw_x = w[1]
         if sh.shape[0] > 0:
             shape_references(sh, w)
-        controller_step(S, n_c, u_max, xc, w, u, scratch)
+        if fc.shape[0] > 0:
+            controller_step_fc(S, n_c, u_max, xc, w, raw_x, u, scratch, fc, c)
+        else:
+            controller_step(S, n_c, u_max, xc, w, u, scratch)
         row = out[k]
         row[0] = k * Ts
         row[1] = refs[k, 0]
@@ -173,14 +192,15 @@ def simulate(
     )
     rows, status = _loop(
         plant.kind, plant.pp, X, 1, controller.S, controller.order, controller.u_max,
-        controller._xc, controller.shaper_state, refs, noise, op, sm.vector, nsub,
-        rig.timing.Ts / nsub, delay, u_prev, out,
+        controller._xc, controller.shaper_state, controller.friction_state, refs, noise, op,
+        sm.vector, nsub, rig.timing.Ts / nsub, delay, u_prev, out,
     )  # fmt: skip
     meta = {
         "plant": plant.name,
         "controller": controller.name,
         "anti_windup": controller.anti_windup,
         "shaping": controller.shaping.to_dict() if controller.shaping is not None else None,
+        "friction_comp": _friction_meta(controller),
         "seed": seed,
         "Ts": rig.timing.Ts,
         "substeps": nsub,

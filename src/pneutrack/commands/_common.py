@@ -87,6 +87,13 @@ def add_controller(p: argparse.ArgumentParser, default: str | None = "p") -> Non
         "docs/controller-options.md)",
     )
     p.add_argument(
+        "--friction-comp",
+        action="store_true",
+        help="fine positioning against stiction: once the position reference stands still, "
+        "balanced drive pulses replace the integrator's hunting; proposed controller only, "
+        "switches the anti-windup gain on (beyond the paper; docs/controller-options.md)",
+    )
+    p.add_argument(
         "--method",
         choices=METHODS,
         default="tustin",

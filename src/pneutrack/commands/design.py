@@ -43,10 +43,17 @@ def run(args: argparse.Namespace) -> int:
         from pneutrack.errors import ParameterError
 
         raise ParameterError("--figures '': give a directory")
+    if args.friction_comp:
+        from pneutrack.discrete import check_friction_comp
+
+        check_friction_comp(args.controller)
     rig = load_rig_args(args)
     data = None
     if args.json or args.export:
-        data = design_export(rig, args.controller, args.method, args.anti_windup, args.shape_refs)
+        data = design_export(
+            rig, args.controller, args.method, args.anti_windup, args.shape_refs,
+            args.friction_comp,
+        )  # fmt: skip
     if args.json:
         print(json.dumps(data, indent=2, allow_nan=False))
     else:
@@ -151,19 +158,25 @@ def _robustness_both(rig: RigParams, name: str) -> dict[str, Robustness | str]:
 
 
 def design_export(
-    rig: RigParams, name: str, method: str, anti_windup: bool, shaping: bool = False
+    rig: RigParams,
+    name: str,
+    method: str,
+    anti_windup: bool,
+    shaping: bool = False,
+    friction_comp: bool = False,
 ) -> dict[str, Any]:
     """What ``--export`` writes and ``--json`` prints.
 
-    :func:`pneutrack.discrete.export_design` and ``"robustness": {"H": ..., "rig": ...}``,
+    :func:`pneutrack.export.export_design` and ``"robustness": {"H": ..., "rig": ...}``,
     each a :class:`pneutrack.robustness.Robustness` as a dict (``{"error": ...}`` when the
     virtual rig has no equilibrium).
     """
-    from pneutrack.discrete import export_design
+    from pneutrack.export import export_design
 
     data: dict[str, Any] = export_design(
-        rig, name, method=method, anti_windup=anti_windup, shaping=shaping
-    )
+        rig, name, method=method, anti_windup=anti_windup, shaping=shaping,
+        friction_comp=friction_comp,
+    )  # fmt: skip
     data["robustness"] = {
         k: {"error": v} if isinstance(v, str) else v.to_dict()
         for k, v in _robustness_both(rig, name).items()

@@ -18,7 +18,8 @@ from pneutrack.commands._common import (
 NAME = "reproduce"
 HELP = (
     "run every scenario (Figs. 7-10) with the p, noninteracting and proposed controllers, and "
-    "beside them the proposed controller with anti-windup and shaping (beyond the paper); "
+    "beside them the proposed controller with anti-windup, shaping and friction compensation "
+    "(beyond the paper); "
     "writes logs, metrics, figures, summary.md and a self-contained report.html"
 )
 
@@ -55,12 +56,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--controllers", type=_names, default=None, metavar="A,B,...",
         help="comma-separated rows: the paper's p, noninteracting, proposed, and "
-        "proposed-aw-shape, the proposed controller with --anti-windup --shape-refs (beyond "
+        "proposed-beyond, the proposed controller with --anti-windup --shape-refs "
+        "--friction-comp (beyond "
         "the paper; its own row in every table and figure, in no verdict); default all four",
     )  # fmt: skip
     p.add_argument(
         "--no-beyond", action="store_true",
-        help="leave out the row beyond the paper (proposed-aw-shape): the paper's controllers "
+        help="leave out the row beyond the paper (proposed-beyond): the paper's controllers "
         "only, as before that row existed",
     )  # fmt: skip
     p.add_argument(

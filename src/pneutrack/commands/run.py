@@ -206,7 +206,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
     checkpoint()
     ctrl = build_controller(
         rig, args.controller, method=args.method, anti_windup=args.anti_windup,
-        shaping=args.shape_refs,
+        shaping=args.shape_refs, friction_comp=args.friction_comp,
     )  # fmt: skip
     checkpoint()
     backend = make_backend(
@@ -240,6 +240,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
                 "controller": ctrl.name,
                 "anti_windup": ctrl.anti_windup,
                 "shaping": ctrl.shaping.to_dict() if ctrl.shaping is not None else None,
+                "friction_comp": ctrl.friction.to_dict() if ctrl.friction is not None else None,
                 "method": ctrl.method,
                 "scenario": scenario.name,
                 "duration": scenario.duration,

@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     plant = make_plant(rig, args.plant)
     ctrl = build_controller(
         rig, args.controller, method=args.method, anti_windup=args.anti_windup,
-        shaping=args.shape_refs,
+        shaping=args.shape_refs, friction_comp=args.friction_comp,
     )  # fmt: skip
     extra = {"scenario": scenario.name, "duration": scenario.duration, "ended": "completed"}
     try:

@@ -2,12 +2,12 @@
 
 The claims of :mod:`pneutrack.report.claims` compare the paper's controllers only: they
 select 'p' and 'proposed' by name, and the row beyond the paper
-(:data:`~pneutrack.report.summary.BEYOND`, the proposed controller with anti-windup and
-reference shaping) has its own name, so it never feeds a verdict. :func:`beyond_lines`
-gives, for the claims that compare controllers, the same measurement taken on that row,
-labelled as beyond the paper; the Markdown and HTML reports print them under the claim.
-They are computed from the runs when a report is written, so ``metrics.json`` holds the
-claims exactly as the paper's controllers alone give them.
+(:data:`~pneutrack.report.summary.BEYOND`, the proposed controller with anti-windup,
+reference shaping and friction compensation) has its own name, so it never feeds a verdict.
+:func:`beyond_lines` gives, for the claims that compare controllers, the same measurement
+taken on that row, labelled as beyond the paper; the Markdown and HTML reports print them
+under the claim. They are computed from the runs when a report is written, so
+``metrics.json`` holds the claims exactly as the paper's controllers alone give them.
 """
 
 from __future__ import annotations

@@ -233,7 +233,8 @@ def beyond_note(markdown: bool = True) -> str:
     b, c = ("**", "`") if markdown else ("", "")
     return (
         f"Beyond the paper: the rows {b}{BEYOND_LABEL}{b} ({c}{BEYOND}{c}) are the proposed "
-        f"controller with anti-windup and reference shaping ({c}--anti-windup --shape-refs{c}, "
+        f"controller with anti-windup, reference shaping and friction compensation "
+        f"({c}--anti-windup --shape-refs --friction-comp{c}, "
         "docs/controller-options.md), not the paper's controller. They run every scenario the "
         "paper's controllers run and are shown beside them; no verdict counts them."
     )

@@ -388,12 +388,16 @@ class RunDirMetrics:
 
 def _row(man: JSONObject) -> str:
     """The manifest's controller; in a reproduce tree (its manifests have a ``group``) the
-    row it is stored under, ``proposed-aw-shape`` for the row beyond the paper, so that this
+    row it is stored under, ``proposed-beyond`` for the row beyond the paper, so that this
     ``metrics.json`` stays the one ``pneutrack report`` of the tree reads."""
     ctrl = str(man.get("controller", "?"))
     if "group" not in man:
         return ctrl
-    v = Variant(anti_windup=man.get("anti_windup") is True, shaping=bool(man.get("shaping")))
+    v = Variant(
+        anti_windup=man.get("anti_windup") is True,
+        shaping=bool(man.get("shaping")),
+        friction_comp=bool(man.get("friction_comp")),
+    )
     return row_of(ctrl, v)
 
 

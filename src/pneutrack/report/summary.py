@@ -73,11 +73,11 @@ def scenario_order(name: str) -> tuple[int, str]:
     return (SCENARIOS.index(name), "") if name in SCENARIOS else (len(SCENARIOS), name)
 
 
-BEYOND = "proposed-aw-shape"
+BEYOND = "proposed-beyond"
 """Key of the row beyond the paper (run directories, ``metrics.json``, ``--controllers``):
-the proposed controller with anti-windup and reference shaping."""
+the proposed controller with anti-windup, reference shaping and friction compensation."""
 
-BEYOND_LABEL = "proposed + anti-windup + shaping (beyond the paper)"
+BEYOND_LABEL = "proposed + anti-windup + shaping + friction comp. (beyond the paper)"
 """What every table, figure and report calls the :data:`BEYOND` row."""
 
 ROWS: tuple[str, ...] = (*CONTROLLERS, BEYOND)
@@ -89,19 +89,34 @@ def controller_order(name: str) -> int:
     return ROWS.index(name) if name in ROWS else len(ROWS)
 
 
+#: The option suffixes of a row named by :func:`row_of` and what a reader calls them.
+_OPTION_WORDS = {"aw": "anti-windup", "shape": "shaping", "fc": "friction comp."}
+
+
 def is_beyond(name: str) -> bool:
-    """The row is not one of the paper's controllers."""
-    return name == BEYOND
+    """The row is not one of the paper's controllers (:data:`BEYOND`, or an option row)."""
+    return name != row_base(name)
 
 
 def row_label(name: str) -> str:
-    """The row as a reader sees it: a paper controller's own name, or :data:`BEYOND_LABEL`."""
-    return BEYOND_LABEL if name == BEYOND else name
+    """The row as a reader sees it: a paper controller's own name, :data:`BEYOND_LABEL`, or
+    for another option row (an earlier release's) its options, e.g. 'proposed +
+    anti-windup + shaping (beyond the paper)'."""
+    if name == BEYOND:
+        return BEYOND_LABEL
+    base, *opts = name.split("-")
+    if opts and all(o in _OPTION_WORDS for o in opts):
+        return " + ".join([base, *(_OPTION_WORDS[o] for o in opts)]) + " (beyond the paper)"
+    return name
 
 
 def row_base(name: str) -> str:
-    """The paper's controller a row is built on ('proposed' for :data:`BEYOND`)."""
-    return "proposed" if name == BEYOND else name
+    """The paper's controller a row is built on: 'proposed' for :data:`BEYOND` and every
+    option row (``proposed-aw-shape``), else the name itself."""
+    if name == BEYOND:
+        return "proposed"
+    base, *opts = name.split("-")
+    return base if opts and all(o in _OPTION_WORDS for o in opts) else name
 
 
 @dataclass(frozen=True)
@@ -116,30 +131,43 @@ class Variant(Record):
         The controller has anti-windup (not the paper's controller).
     shaping : bool
         The controller shapes its references (not the paper's controller).
+    friction_comp : bool
+        The controller has friction compensation (not the paper's controller).
     """
 
     viscous_only: bool = False
     anti_windup: bool = False
     shaping: bool = False
+    friction_comp: bool = False
 
     def to_dict(self) -> dict[str, JSON]:
-        """The fields; ``shaping`` only when on, so the paper's runs write the JSON they
-        wrote before the option existed (and a missing key reads as off)."""
+        """The fields; ``shaping`` and ``friction_comp`` only when on, so the paper's runs
+        write the JSON they wrote before the options existed (a missing key reads as off)."""
         d = super().to_dict()
-        if not self.shaping:
-            del d["shaping"]
+        for key in ("shaping", "friction_comp"):
+            if not d[key]:
+                del d[key]
         return d
 
 
-BEYOND_VARIANT = Variant(anti_windup=True, shaping=True)
+BEYOND_VARIANT = Variant(anti_windup=True, shaping=True, friction_comp=True)
 """The controller options of the :data:`BEYOND` row (on the proposed controller)."""
 
 
 def row_of(controller: str, variant: Variant) -> str:
     """The row of a run of ``controller`` with ``variant``: :data:`BEYOND` for the proposed
     controller with :data:`BEYOND_VARIANT`, else the controller's name (a diagnostic run
-    with anti-windup alone stays 'proposed', as it always was)."""
-    return BEYOND if controller == "proposed" and variant == BEYOND_VARIANT else controller
+    with anti-windup alone stays 'proposed', as it always was). Another combination with
+    shaping or friction compensation (an earlier release's row beyond the paper) is named
+    by its options, ``proposed-aw-shape``, so it never passes for the paper's controller
+    or for this release's row."""
+    if controller == "proposed" and variant == BEYOND_VARIANT:
+        return BEYOND
+    if variant.shaping or variant.friction_comp:
+        opts = [n for n, on in (("aw", variant.anti_windup), ("shape", variant.shaping),
+                                ("fc", variant.friction_comp)) if on]  # fmt: skip
+        return "-".join([controller, *opts])
+    return controller
 
 
 @dataclass(frozen=True)

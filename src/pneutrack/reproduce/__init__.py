@@ -19,8 +19,8 @@ The modules, by role:
   measures the interaction the simultaneous steps of Figs. 7-8 cannot separate, and two
   diagnostic variants of ``fig8a`` with the proposed controller (viscous friction only;
   anti-windup, not the paper's controller); beside the paper's three controllers, the row
-  beyond the paper ``proposed-aw-shape`` (the proposed controller with anti-windup and
-  reference shaping) on every scenario they run;
+  beyond the paper ``proposed-beyond`` (the proposed controller with anti-windup,
+  reference shaping and friction compensation) on every scenario they run;
 * :mod:`~pneutrack.reproduce.execution`: running them (:func:`execute` in worker processes,
   the figure workers, :func:`reproduce`);
 * :mod:`~pneutrack.reproduce.summary`: the typed summary from the runs' records

@@ -122,12 +122,13 @@ def _controller(rig: RigParams, spec: RunSpec) -> StateSpaceController:
     """The run's controller (designed, discretized and checked), built once per process."""
     from pneutrack.discrete import build_controller
 
-    key = (rig, spec.controller, spec.anti_windup, spec.shaping)
+    key = (rig, spec.controller, spec.anti_windup, spec.shaping, spec.friction_comp)
     ctrl = _CONTROLLERS.get(key)
     if ctrl is None:
         ctrl = build_controller(
-            rig, spec.controller, anti_windup=spec.anti_windup, shaping=spec.shaping
-        )
+            rig, spec.controller, anti_windup=spec.anti_windup, shaping=spec.shaping,
+            friction_comp=spec.friction_comp,
+        )  # fmt: skip
         _CONTROLLERS[key] = ctrl
     return ctrl
 

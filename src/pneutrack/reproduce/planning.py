@@ -11,10 +11,11 @@ how the summary and the claims find them again.
 
 The rows of a reproduction are :data:`~pneutrack.report.summary.ROWS`: the paper's three
 controllers and, beyond the paper, :data:`~pneutrack.report.summary.BEYOND`
-(``proposed-aw-shape``), the proposed controller with anti-windup and reference shaping
-(:data:`~pneutrack.report.summary.BEYOND_VARIANT`). That row runs every scenario the paper's
-controllers run (paper and interaction groups) under its own key, so it has its own run
-directories and table rows and is never taken for the paper's proposed controller.
+(``proposed-beyond``), the proposed controller with anti-windup, reference shaping and
+friction compensation (:data:`~pneutrack.report.summary.BEYOND_VARIANT`). That row runs
+every scenario the paper's controllers run (paper and interaction groups) under its own
+key, so it has its own run directories and table rows and is never taken for the paper's
+proposed controller.
 """
 
 from __future__ import annotations
@@ -69,6 +70,8 @@ class RunSpec:
         Controller with anti-windup (diagnostic, or the row beyond the paper).
     shaping : bool
         Controller with reference shaping (the row beyond the paper).
+    friction_comp : bool
+        Controller with friction compensation (the row beyond the paper).
     """
 
     scenario: Scenario
@@ -79,6 +82,7 @@ class RunSpec:
     viscous_only: bool = False
     anti_windup: bool = False
     shaping: bool = False
+    friction_comp: bool = False
 
     @property
     def key(self) -> str:
@@ -88,13 +92,14 @@ class RunSpec:
     @property
     def variant(self) -> Variant:
         return Variant(
-            viscous_only=self.viscous_only, anti_windup=self.anti_windup, shaping=self.shaping
-        )
+            viscous_only=self.viscous_only, anti_windup=self.anti_windup, shaping=self.shaping,
+            friction_comp=self.friction_comp,
+        )  # fmt: skip
 
     @property
     def row(self) -> str:
         """The run's row (:func:`~pneutrack.report.summary.row_of`): the controller's name,
-        or ``proposed-aw-shape`` for the row beyond the paper."""
+        or ``proposed-beyond`` for the row beyond the paper."""
         return row_of(self.controller, self.variant)
 
     @property
@@ -162,7 +167,7 @@ def plan(
         Builtin names or TOML paths; default every builtin (:data:`~pneutrack.scenarios.SCENARIOS`).
     controllers : sequence of str, optional
         Rows of :data:`~pneutrack.report.summary.ROWS`: the paper's controllers and
-        ``proposed-aw-shape`` (beyond the paper); default all of them.
+        ``proposed-beyond`` (beyond the paper); default all of them.
     plant : {'rig', 'paper'}
     seed : int
     duration : float, optional
@@ -218,7 +223,9 @@ def _row(sc: Scenario, row: str, plant: str, seed: int, group: Group) -> RunSpec
     if base == row:
         return RunSpec(sc, row, plant, seed, group)
     v = BEYOND_VARIANT
-    spec = RunSpec(sc, base, plant, seed, group, v.viscous_only, v.anti_windup, v.shaping)
+    spec = RunSpec(
+        sc, base, plant, seed, group, v.viscous_only, v.anti_windup, v.shaping, v.friction_comp
+    )
     assert spec.row == row
     return spec
 

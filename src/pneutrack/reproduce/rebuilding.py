@@ -85,13 +85,13 @@ def _stored(d: Path, recompute: bool) -> _Stored:
     src = stored if isinstance(stored, dict) else man
     group = _group(src.get("group", "paper"), str(mpath if stored is not None else d))
     sc = _with_metadata(load_scenario(d / "scenario.toml"), group)
-    # The row comes from what ran (controller, anti_windup, shaping), as the reproduction
-    # named it (RunSpec.row): the row beyond the paper is the proposed controller with both.
+    # The row comes from what ran (controller, anti_windup, shaping, friction_comp), as the
+    # reproduction named it (RunSpec.row): the row beyond the paper has all three options.
     spec = RunSpec(
         sc, str(man.get("controller", d.name)), str(man.get("plant", "rig")),
         int(man.get("seed") or 0), group,
         bool(man.get("viscous_only", False)), bool(man.get("anti_windup", False)),
-        bool(man.get("shaping")),
+        bool(man.get("shaping")), bool(man.get("friction_comp")),
     )  # fmt: skip
     record = RunRecord.from_dict(stored, sc, str(mpath)) if stored is not None else None
     return _Stored(d, spec, str(man.get("status", "ok")), record)
