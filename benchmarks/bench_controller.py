@@ -8,6 +8,8 @@ Run ``python benchmarks/bench_controller.py``. Prints medians over many repeats 
 4. ``controller_step`` inside a numba-compiled loop (the simulator's path), per step.
 
 Targets (issue 3): <= 2 us per Python call, <= 0.2 us per step inside the compiled loop.
+Last, the step from Python with every option beyond the paper on (anti-windup, shaping,
+friction compensation), as a ratio to the plain step measured in the same run.
 Figures are printed, never asserted.
 """
 
@@ -112,6 +114,19 @@ def main() -> None:
     W = rng.normal(size=(N_LOOP, 4)) * np.array([1.0, 1e-5, 1.0, 1e-5])
     for aw in (False, True):
         bench_one(rig, aw, w, W)
+    plain = build_controller(rig, "proposed")
+    full = build_controller(
+        rig, "proposed", anti_windup=True, shaping=True, friction_comp=True
+    )  # fmt: skip
+    print("\nStateSpaceController.step(w) from Python, interleaved batches:")
+    meds = {}
+    plain.step(w)  # compile / warm up both paths
+    full.step(w)
+    for label, c in (("paper's controller", plain), ("all options beyond the paper", full)):
+        meds[label] = per_call(lambda c=c: c.step(w))
+        print(fmt(label, *meds[label]))
+    ratio = meds["all options beyond the paper"][0] / meds["paper's controller"][0]
+    print(f"  ratio of medians: {ratio:.2f}")
 
 
 if __name__ == "__main__":

@@ -25,8 +25,8 @@ RIG2 = RIG.with_overrides(paper={"F_c": 60.0}, friction={"F_s": 100.0})
 LSB = 0.3 / 4095
 
 
-def _fc(rig: RigParams = RIG, **kw: float) -> tuple[FrictionCompensation, np.ndarray]:
-    f = dataclasses.replace(FrictionCompensation.derive(rig), **kw)
+def _fc(rig: RigParams = RIG) -> tuple[FrictionCompensation, np.ndarray]:
+    f = FrictionCompensation.derive(rig)
     return f, f.state(rig.timing.Ts, rig.valve.u_max)
 
 
@@ -186,9 +186,9 @@ def test_refused_for_the_other_controllers_and_for_bad_settings() -> None:
         with pytest.raises(DesignError, match="friction compensation is for the proposed"):
             build_controller(RIG, name, friction_comp=True)
     f = FrictionCompensation.derive(RIG)
-    for key, bad in (("F_s", -1.0), ("amp", 1.5), ("growth", 1.0), ("band_exit", 0.5)):
-        with pytest.raises(DesignError, match=key):
-            dataclasses.replace(f, **{key: bad})
+    for bad in ({"F_s": -1.0}, {"amp": 1.5}, {"growth": 1.0}, {"band_exit": 0.5}):
+        with pytest.raises(DesignError, match=next(iter(bad))):
+            dataclasses.replace(f, **bad)  # type: ignore[arg-type]
     with pytest.raises(DesignError, match="n_avg"):
         dataclasses.replace(f, n_avg=0)
     assert len(f.state(RIG.timing.Ts, RIG.valve.u_max)) == FC_LEN
