@@ -31,6 +31,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("shared", frozenset({"lti", "sensors", "results", "scenarios"})),
     ("plant", frozenset({"plant"})),
     ("linear model and sampled plant", frozenset({"linear", "sampled"})),
+    ("identification", frozenset({"identify"})),
     ("design", frozenset({"design"})),
     ("closed loops", frozenset({"loops"})),
     ("robustness", frozenset({"robustness"})),

@@ -31,6 +31,7 @@ KERNEL_SOURCES = (
     "sensors.py",
     "sampled.py",
     "sim.py",
+    "identify/model.py",
 )
 _STAMP = "pneutrack-kernels.stamp"
 

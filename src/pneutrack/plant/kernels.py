@@ -54,6 +54,7 @@ from pneutrack.plant.packed import (
     I_L,
     I_LOAD_CELL,
     I_R,
+    I_STRIBECK,
     I_T,
     I_UMAX,
     I_V0,
@@ -95,12 +96,13 @@ def _drive(X: Array, pp: Array) -> float:  # pragma: no cover - compiled
 def _coulomb(kind: int, pp: Array, v: float) -> float:  # pragma: no cover - compiled
     """Magnitude of the velocity-independent part of the friction [N] at velocity ``v``.
 
-    ``F_c`` (paper plant, Eq. 5); ``F_c + (F_s - F_c) exp(-(v / v_s)^2)`` (rig, Stribeck);
+    ``F_c`` (paper plant, Eq. 5); ``F_c + (F_s - F_c) exp(-(v / v_s)^2)`` (rig, Stribeck,
+    and the paper plant with ``pp[I_STRIBECK]`` set: the identification's model);
     0 for the viscous-only variants used by linearization.
     """
     if pp[I_VISCOUS_ONLY] != 0.0:
         return 0.0
-    if kind == RIG:
+    if kind == RIG or pp[I_STRIBECK] != 0.0:
         r2 = (v * pp[I_INV_VS]) ** 2
         # exp underflows (and takes libm's slow path) long before r2 = 700: cut at 40.
         return float(pp[I_FC] + ((pp[I_FS] - pp[I_FC]) * math.exp(-r2) if r2 < 40.0 else 0.0))
@@ -112,7 +114,7 @@ def _breakaway(kind: int, pp: Array) -> float:  # pragma: no cover - compiled
     """Force [N] that |F_b - F_a| must exceed to unstick: F_s (rig), F_c (paper), 0 (viscous)."""
     if pp[I_VISCOUS_ONLY] != 0.0:
         return 0.0
-    return float(pp[I_FS] if kind == RIG else pp[I_FC])
+    return float(pp[I_FS] if (kind == RIG or pp[I_STRIBECK] != 0.0) else pp[I_FC])
 
 
 @njit(cache=True, inline="always")

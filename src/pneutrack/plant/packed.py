@@ -30,7 +30,10 @@ I_BCRIT, I_LAM, I_UMAX, I_DB, I_WN, I_ZETA, I_CA, I_CB, I_CLEAK, I_RHO = range(2
 I_VISCOUS_ONLY = 30
 I_INV_PS, I_INV_PATM, I_INV_1MB, I_LAM_SLOPE, I_INV_M, I_INV_VS, I_INV_SPAN = range(31, 38)
 I_LOAD_CELL, I_COUPLING_FA = range(38, 40)
-NPP = 40
+#: 1.0: Stribeck friction with breakaway F_s on the paper plant's valves (the fit model of
+#: :mod:`pneutrack.identify`); 0.0 for the two plants of :func:`pack_parameters`.
+I_STRIBECK = 40
+NPP = 41
 
 LOAD_CELLS = ("eq6", "coupling")
 """``[sensors] load_cell`` models; ``pp[I_LOAD_CELL]`` holds the index into this tuple."""

@@ -1,0 +1,298 @@
+"""The fit: every experiment jointly, by ``scipy.optimize.least_squares`` on the compiled model.
+
+Unknowns
+--------
+The rig's parameters of :data:`~pneutrack.identify.model.PARAMS` (valve flow gains, leakage,
+viscous and Coulomb friction, breakaway, Stribeck velocity, valve null offsets), and per
+segment of every log the drive D that no sensor measures (nuisance parameters, module
+docstring of :mod:`pneutrack.identify.model`). The optimizer works on scaled variables:
+
+* logarithms of the positive parameters relative to the base file's value (so every
+  variable is of order 1 and a factor of 2 either way is one unit of ln 2), with
+  ``F_s = F_c + dF`` and ``ln(1 + dF / 1 N)`` so that F_s >= F_c always;
+* the offsets in units of 0.1 V, the drives in units of 100 N.
+
+Residuals are the model's x and F minus the measured ones at every ``stride``-th sample,
+divided by the measurement's noise (sensor noise and quantization of the rig file's
+converters), so both channels weigh alike. Each drive moves the residuals of its own
+segment only; the Jacobian's sparsity says so and finite differences then cost one model
+run per global parameter plus one for all drives together.
+
+Standard errors
+---------------
+From the Jacobian J at the solution: ``cov = s^2 (J' J)^-1`` with s^2 the residual
+variance (cost over degrees of freedom), taken for the global parameters from the full
+inverse (the drives marginalized), mapped to the parameters by the delta method. A
+parameter whose relative standard error exceeds 50 % is not determined by the data.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.sparse import lil_matrix
+
+from pneutrack._types import Array
+from pneutrack.errors import ParameterError
+from pneutrack.identify.model import (
+    PARAMS,
+    Segments,
+    initial_states,
+    model_pp,
+    replay,
+    segment_states,
+    valve_filter,
+)
+from pneutrack.params import RigParams
+
+__all__ = ["FitData", "FitResult", "fit", "base_theta"]
+
+_NG = len(PARAMS)
+_D_SCALE = 100.0  # [N] per unit of a drive variable
+_OFF_SCALE = 0.1  # [V] per unit of an offset variable
+NOT_DETERMINED = 0.5  # relative standard error beyond which a parameter is not identified
+
+
+@dataclass(frozen=True)
+class FitData:
+    """One experiment's measured signals, uniformly sampled.
+
+    Attributes
+    ----------
+    name : str
+    Ts : float
+        Sampling period [s].
+    u : ndarray (n, 2)
+        Valve commands u_a, u_b [V about centre].
+    x, F : ndarray (n,)
+        Measured position [m] and force [N].
+    P : ndarray (n, 4) or None
+        Measured chamber pressures P_a1, P_a2, P_b1, P_b2 [Pa absolute], if logged.
+    """
+
+    name: str
+    Ts: float
+    u: Array
+    x: Array
+    F: Array
+    P: Array | None = None
+
+
+def base_theta(rig: RigParams) -> Array:
+    """The base file's values in the order of :data:`PARAMS` (offsets 0)."""
+    p, f = rig.paper, rig.friction
+    return np.array([p.k_qa, p.k_qb, p.k_p0, p.B, p.F_c, max(f.F_s, p.F_c), f.v_s, 0.0, 0.0])
+
+
+def _to_theta(z: Array, base: Array) -> Array:
+    th = np.empty(_NG)
+    for i in (0, 1, 2, 3, 4, 6):
+        th[i] = base[i] * math.exp(z[i])
+    dF0 = base[5] - base[4]
+    th[5] = th[4] + (1.0 + dF0) * math.exp(z[5]) - 1.0
+    th[7] = _OFF_SCALE * z[7]
+    th[8] = _OFF_SCALE * z[8]
+    return th
+
+
+def _dtheta_dz(z: Array, base: Array) -> Array:
+    """Jacobian of :func:`_to_theta` (for the delta method)."""
+    th = _to_theta(z, base)
+    Jt = np.zeros((_NG, _NG))
+    for i in (0, 1, 2, 3, 4, 6):
+        Jt[i, i] = th[i]
+    Jt[5, 4] = th[4]
+    Jt[5, 5] = th[5] - th[4] + 1.0
+    Jt[7, 7] = Jt[8, 8] = _OFF_SCALE
+    return Jt
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """What :func:`fit` found.
+
+    Attributes
+    ----------
+    names : tuple of str
+        :data:`PARAMS`.
+    estimate, stderr : ndarray
+        Values and standard errors (SI units, offsets in V).
+    base : ndarray
+        The base file's values (the starting point).
+    identified : ndarray of bool
+        Relative standard error <= 50 % (offsets: <= 0.05 V).
+    correlation : ndarray (n, n)
+        Correlation matrix of the estimates.
+    rms : dict
+        Per experiment, RMS residual of x [m] and F [N].
+    seconds : float
+        Wall time of the fit.
+    """
+
+    names: tuple[str, ...]
+    estimate: Array
+    stderr: Array
+    base: Array
+    identified: np.ndarray
+    correlation: Array
+    rms: dict[str, dict[str, float]]
+    seconds: float
+    nfev: int
+    message: str = field(default="")
+
+    def value(self, name: str) -> float:
+        return float(self.estimate[self.names.index(name)])
+
+
+@dataclass
+class _Prepared:
+    data: FitData
+    seg: Segments
+    idx: np.ndarray
+    rows: int
+    X0: Array
+    out: Array
+    nd: int  # drive variables of this experiment (0 with pressures)
+
+
+def _prepare(d: FitData, seg_len: int, stride: int, rig: RigParams, valves: bool) -> _Prepared:
+    seg = segment_states(d.x, d.F, d.Ts, seg_len, d.P)
+    if valves:
+        d = FitData(d.name, d.Ts, valve_filter(d.u, rig), d.x, d.F, d.P)
+    idx = np.concatenate(
+        [s + np.arange(0, ln, stride) for s, ln in zip(seg.starts, seg.lengths, strict=True)]
+    )
+    m = seg.m
+    return _Prepared(d, seg, idx, idx.shape[0], np.zeros((m, 10)), np.zeros((idx.shape[0], 2)),
+                     0 if d.P is not None else m)  # fmt: skip
+
+
+def fit(
+    rig: RigParams,
+    data: Sequence[FitData],
+    *,
+    segment: float = 0.5,
+    stride: int = 5,
+    max_nfev: int = 60,
+    valves: bool = True,
+) -> FitResult:
+    """Fit :data:`PARAMS` to every experiment of ``data`` jointly (module docstring).
+
+    ``rig`` is the base file: its geometry, mass, gas, valve dynamics and sensors are taken
+    as known, its values of the fitted parameters are the starting point. ``valves``: pass
+    the commands through the rig file's valve dynamics
+    (:func:`~pneutrack.identify.model.valve_filter`); False models ideal valves (the paper
+    plant's).
+    """
+    if not data:
+        raise ParameterError("identify: no experiment to fit")
+    t0 = time.perf_counter()
+    Ts = data[0].Ts
+    seg_len = max(20, round(segment / Ts))
+    preps = [_prepare(d, seg_len, stride, rig, valves) for d in data]
+    s = rig.sensors
+    x_lsb = (s.x_max - s.x_min) / (2**s.x_bits - 1)
+    F_lsb = (s.F_max - s.F_min) / (2**s.F_bits - 1)
+    sx = math.sqrt(s.x_noise**2 + x_lsb**2 / 12.0)
+    sF = math.sqrt(s.F_noise**2 + F_lsb**2 / 12.0)
+    base = base_theta(rig)
+    nsub = rig.timing.substeps
+    h = Ts / nsub
+    nd = sum(p.nd for p in preps)
+    nres = sum(2 * p.rows for p in preps)
+    empty_P = np.zeros((0, 4))
+
+    def residuals(z: Array) -> Array:
+        th = _to_theta(z, base)
+        pp = model_pp(rig, th)
+        r = np.empty(nres)
+        row = 0
+        col = _NG
+        for p in preps:
+            seg = p.seg
+            D0 = z[col : col + p.nd] * _D_SCALE if p.nd else np.zeros(seg.m)
+            col += p.nd
+            P0 = seg.P0 if seg.P0 is not None else empty_P
+            initial_states(pp, seg.x0, seg.v0, seg.F0, D0, P0, p.X0)
+            replay(pp, p.data.u, th[7], th[8], seg.starts, seg.lengths, p.X0, nsub, h,
+                   stride, p.out)  # fmt: skip
+            rx = (p.out[:, 0] - p.data.x[p.idx]) / sx
+            rF = (p.out[:, 1] - p.data.F[p.idx]) / sF
+            r[row : row + p.rows] = rx
+            r[row + p.rows : row + 2 * p.rows] = rF
+            row += 2 * p.rows
+        bad = ~np.isfinite(r)
+        if bad.any():
+            r[bad] = 1e4
+        return r
+
+    # Initial drives: what holds the measured motion, B v + F_c sgn(v), or 0 at rest.
+    z0 = np.zeros(_NG + nd)
+    col = _NG
+    for p in preps:
+        if p.nd:
+            v0 = p.seg.v0
+            z0[col : col + p.nd] = (base[3] * v0 + base[4] * np.sign(v0)) / _D_SCALE
+            col += p.nd
+    lo = np.full(_NG + nd, -np.inf)
+    hi = np.full(_NG + nd, np.inf)
+    lo[:7] = [-math.log(3), -math.log(3), -math.log(10), -math.log(5), -math.log(20), -5.0,
+              -math.log(10)]  # fmt: skip
+    hi[:7] = [math.log(3), math.log(3), math.log(10), math.log(5), math.log(20), 3.0,
+              math.log(10)]  # fmt: skip
+    lo[7:9], hi[7:9] = -10.0, 10.0
+    dmax = (3.0 * base[5] + 200.0) / _D_SCALE
+    lo[_NG:], hi[_NG:] = -dmax, dmax
+    z0 = np.clip(z0, lo + 1e-9, hi - 1e-9)
+    sp = lil_matrix((nres, _NG + nd), dtype=np.int8)
+    sp[:, :_NG] = 1
+    row, col = 0, _NG
+    for p in preps:
+        for j in range(p.nd):
+            seg = p.seg
+            a = int(np.sum(np.ceil(seg.lengths[:j] / stride)))
+            b = a + int(np.ceil(seg.lengths[j] / stride))
+            sp[row + a : row + b, col + j] = 1
+            sp[row + p.rows + a : row + p.rows + b, col + j] = 1
+        row += 2 * p.rows
+        col += p.nd
+    res = least_squares(
+        residuals, z0, jac_sparsity=sp.tocsr(), bounds=(lo, hi), method="trf",
+        x_scale=1.0, max_nfev=max_nfev, diff_step=1e-4,
+    )  # fmt: skip
+    z = res.x
+    J = res.jac.toarray() if hasattr(res.jac, "toarray") else np.asarray(res.jac)
+    dof = max(1, nres - z.shape[0])
+    s2 = 2.0 * res.cost / dof
+    JtJ = J.T @ J
+    try:
+        cov_z = np.linalg.pinv(JtJ)[:_NG, :_NG] * s2
+    except np.linalg.LinAlgError:
+        cov_z = np.full((_NG, _NG), np.inf)
+    Jt = _dtheta_dz(z, base)
+    cov = Jt @ cov_z @ Jt.T
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, np.inf))
+    th = _to_theta(z, base)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    rel = np.where(np.abs(th) > 0, se / np.maximum(np.abs(th), 1e-300), np.inf)
+    ident = rel <= NOT_DETERMINED
+    ident[7:9] = se[7:9] <= 0.05
+    rf = residuals(z)
+    rms: dict[str, dict[str, float]] = {}
+    row = 0
+    for p in preps:
+        rx = rf[row : row + p.rows] * sx
+        rF = rf[row + p.rows : row + 2 * p.rows] * sF
+        rms[p.data.name] = {
+            "x": float(np.sqrt(np.mean(rx**2))),
+            "F": float(np.sqrt(np.mean(rF**2))),
+        }
+        row += 2 * p.rows
+    return FitResult(PARAMS, th, se, base, ident, corr, rms, time.perf_counter() - t0,
+                     int(res.nfev), str(res.message))  # fmt: skip
