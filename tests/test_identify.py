@@ -4,6 +4,7 @@ closed-loop logs, starting far from them, and its valve filter is exact."""
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -100,3 +101,43 @@ def test_the_valve_filter_is_the_exact_sample_average_of_the_rig_files_valve() -
         avg = y[:, 0].reshape(200, 2000).mean(axis=1)
         np.testing.assert_allclose(f[:, j], avg, atol=2e-3 * abs(u[-1, j]))
     assert f[0, 0] == 0.0 and f[-1, 0] == pytest.approx(1.0) and f[-1, 1] == pytest.approx(-2.0)
+
+
+def _result(identified: list[bool]) -> object:
+    from pneutrack.identify.fit import FitResult
+
+    est = base_theta(RIG) * 1.1
+    est[7:] = (0.03, -0.02)
+    se = np.abs(est) * 0.01
+    se[2] = abs(est[2]) * 0.8  # k_p0 not determined
+    n = len(PARAMS)
+    return FitResult(
+        PARAMS, est, se, base_theta(RIG), np.array(identified), np.eye(n),
+        {"ident-hold": {"x": 1e-4, "F": 2.0}}, 1.0, 10,
+    )  # fmt: skip
+
+
+def test_the_identified_rig_file_keeps_what_the_data_do_not_determine(tmp_path: Path) -> None:
+    import tomllib
+
+    from pneutrack.identify.output import fit_json, identified_rig, rig_toml_text
+    from pneutrack.params import load_rig
+
+    ident = [True, True, False, True, True, True, True, True, True]
+    r = _result(ident)
+    rig = identified_rig(RIG, r)  # type: ignore[arg-type]
+    assert rig.paper.k_qa == pytest.approx(RIG.paper.k_qa * 1.1)
+    assert rig.paper.k_p0 == RIG.paper.k_p0  # not determined: the base value
+    assert rig.friction.F_s == pytest.approx(RIG.friction.F_s * 1.1)
+    text = rig_toml_text(RIG, r, ["a", "b"])  # type: ignore[arg-type]
+    data = tomllib.loads(text)
+    assert data["paper"]["k_qb"] == pytest.approx(RIG.paper.k_qb * 1.1)
+    line = next(x for x in text.splitlines() if x.startswith("k_p0"))
+    assert "NOT identified" in line and "ident-hold" in line
+    line = next(x for x in text.splitlines() if x.startswith("k_qa"))
+    assert "identified: +-" in line
+    assert fit_json(r, ["a"])["parameters"]["k_p0"]["identified"] is False  # type: ignore[index, arg-type]
+    (tmp_path / "rig.toml").write_text(text)
+    back = load_rig(tmp_path / "rig.toml")  # the design reads it as it is
+    assert back.paper.k_qa == pytest.approx(rig.paper.k_qa, rel=1e-12)
+    assert back.friction.v_s == pytest.approx(rig.friction.v_s, rel=1e-12)
