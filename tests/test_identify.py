@@ -107,7 +107,8 @@ def _result(identified: list[bool]) -> object:
     from pneutrack.identify.fit import FitResult
 
     est = base_theta(RIG) * 1.1
-    est[7:] = (0.03, -0.02)
+    est[7:9] = (0.03, -0.02)
+    est[9] = 1.5
     se = np.abs(est) * 0.01
     se[2] = abs(est[2]) * 0.8  # k_p0 not determined
     n = len(PARAMS)
@@ -123,7 +124,7 @@ def test_the_identified_rig_file_keeps_what_the_data_do_not_determine(tmp_path: 
     from pneutrack.identify.output import fit_json, identified_rig, rig_toml_text
     from pneutrack.params import load_rig
 
-    ident = [True, True, False, True, True, True, True, True, True]
+    ident = [True, True, False, True, True, True, True, True, True, True]
     r = _result(ident)
     rig = identified_rig(RIG, r)  # type: ignore[arg-type]
     assert rig.paper.k_qa == pytest.approx(RIG.paper.k_qa * 1.1)

@@ -86,7 +86,7 @@ class FitData:
 def base_theta(rig: RigParams) -> Array:
     """The base file's values in the order of :data:`PARAMS` (offsets 0)."""
     p, f = rig.paper, rig.friction
-    return np.array([p.k_qa, p.k_qb, p.k_p0, p.B, p.F_c, max(f.F_s, p.F_c), f.v_s, 0.0, 0.0])
+    return np.array([p.k_qa, p.k_qb, p.k_p0, p.B, p.F_c, max(f.F_s, p.F_c), f.v_s, 0.0, 0.0, 0.0])
 
 
 def _to_theta(z: Array, base: Array) -> Array:
@@ -97,6 +97,7 @@ def _to_theta(z: Array, base: Array) -> Array:
     th[5] = th[4] + (1.0 + dF0) * math.exp(z[5]) - 1.0
     th[7] = _OFF_SCALE * z[7]
     th[8] = _OFF_SCALE * z[8]
+    th[9] = z[9]
     return th
 
 
@@ -109,6 +110,7 @@ def _dtheta_dz(z: Array, base: Array) -> Array:
     Jt[5, 4] = th[4]
     Jt[5, 5] = th[5] - th[4] + 1.0
     Jt[7, 7] = Jt[8, 8] = _OFF_SCALE
+    Jt[9, 9] = 1.0
     return Jt
 
 
@@ -246,6 +248,7 @@ def fit(
     hi[:7] = [math.log(3), math.log(3), math.log(10), math.log(5), math.log(20), 3.0,
               math.log(10)]  # fmt: skip
     lo[7:9], hi[7:9] = -10.0, 10.0
+    lo[9], hi[9] = 0.0, 20.0  # c_p [1/V]: a leakage that grows with the opening
     dmax = (3.0 * base[5] + 200.0) / _D_SCALE
     lo[_NG:], hi[_NG:] = -dmax, dmax
     z0 = np.clip(z0, lo + 1e-9, hi - 1e-9)
@@ -283,6 +286,7 @@ def fit(
     rel = np.where(np.abs(th) > 0, se / np.maximum(np.abs(th), 1e-300), np.inf)
     ident = rel <= NOT_DETERMINED
     ident[7:9] = se[7:9] <= 0.05
+    ident[9] = se[9] <= 0.5
     rf = residuals(z)
     rms: dict[str, dict[str, float]] = {}
     row = 0

@@ -1,7 +1,10 @@
 """The grey-box model the fit simulates: the paper plant with the rig's friction law.
 
 The plant is Eqs. (1)-(6) with the linear valve flows of Eqs. (7)-(10) (the paper plant of
-:mod:`pneutrack.plant`) and Stribeck friction with stiction,
+:mod:`pneutrack.plant`), their leakage growing with the valve's opening,
+``k_p0 (1 + c_p |u|)`` (an orifice's pressure sensitivity does: on the virtual rig the
+leakage seen by a 0.2 V excitation is 1.33 times the centre value, and with c_p the centre
+value is found to within 6 %), and Stribeck friction with stiction,
 ``B v + (F_c + (F_s - F_c) exp(-(v/v_s)^2)) sgn(v)`` with breakaway F_s, the law of the
 virtual rig. It is driven by the *logged* valve commands plus a null offset per valve (a
 real valve's centre is never exactly at 0 V), and compared with the measured x and F.
@@ -45,6 +48,7 @@ from pneutrack.plant.packed import (
     I_FS,
     I_INV_VS,
     I_KP0,
+    I_KP_U,
     I_KQA,
     I_KQB,
     I_P10,
@@ -66,7 +70,9 @@ __all__ = [
 ]
 
 #: The parameters the fit estimates, in the order of its vector.
-PARAMS: tuple[str, ...] = ("k_qa", "k_qb", "k_p0", "B", "F_c", "F_s", "v_s", "u_off_a", "u_off_b")
+PARAMS: tuple[str, ...] = (
+    "k_qa", "k_qb", "k_p0", "B", "F_c", "F_s", "v_s", "u_off_a", "u_off_b", "c_p",
+)  # fmt: skip
 
 
 def valve_filter(u: Array, rig: RigParams) -> Array:
@@ -109,6 +115,7 @@ def model_pp(rig: RigParams, theta: Array) -> Array:
     pp[I_KQA], pp[I_KQB], pp[I_KP0], pp[I_B] = k_qa, k_qb, k_p0, B
     pp[I_FC], pp[I_FS], pp[I_VS], pp[I_INV_VS] = F_c, F_s, v_s, 1.0 / v_s
     pp[I_STRIBECK] = 1.0
+    pp[I_KP_U] = float(theta[9])
     return pp
 
 

@@ -41,6 +41,7 @@ WHICH_EXPERIMENT: dict[str, str] = {
     "v_s": "ident-ramps (slow speeds, near v_s)",
     "u_off_a": "ident-hold",
     "u_off_b": "ident-hold",
+    "c_p": "ident-prbs with ident-hold",
 }
 
 

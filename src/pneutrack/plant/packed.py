@@ -33,7 +33,10 @@ I_LOAD_CELL, I_COUPLING_FA = range(38, 40)
 #: 1.0: Stribeck friction with breakaway F_s on the paper plant's valves (the fit model of
 #: :mod:`pneutrack.identify`); 0.0 for the two plants of :func:`pack_parameters`.
 I_STRIBECK = 40
-NPP = 41
+#: Growth of the valve leakage with the opening [1/V]: k_p = k_p0 (1 + pp[I_KP_U] |u|) in
+#: Eqs. (7)-(10) of the identification's model; 0.0 (the paper's constant k_p0) otherwise.
+I_KP_U = 41
+NPP = 42
 
 LOAD_CELLS = ("eq6", "coupling")
 """``[sensors] load_cell`` models; ``pp[I_LOAD_CELL]`` holds the index into this tuple."""

@@ -33,6 +33,7 @@ from pneutrack.plant.packed import (
     I_INV_1MB,
     I_INV_SPAN,
     I_KP0,
+    I_KP_U,
     I_KQA,
     I_KQB,
     I_LAM,
@@ -187,13 +188,21 @@ def valve_flows_paper(
         G_b1 =  k_qb u_b - k_p0 (P_b1 - P10)       Eq. (9)
         G_b2 = -k_qb u_b - k_p0 (P_b2 - P20)       Eq. (10), likewise
 
-    Here every G is the inflow, so Eqs. (2) and (4) read ``+ R T G``.
+    Here every G is the inflow, so Eqs. (2) and (4) read ``+ R T G``. With
+    ``pp[I_KP_U]`` set (the identification's model only) k_p0 becomes
+    ``k_p0 (1 + pp[I_KP_U] |u|)`` per valve: an orifice's pressure sensitivity grows with
+    its opening.
     """
     kp0 = pp[I_KP0]
-    ga1 = pp[I_KQA] * ua - kp0 * (X[2] - pp[I_P10])  # Eq. (7)
-    ga2 = -(pp[I_KQA] * ua + kp0 * (X[3] - pp[I_P20]))  # Eq. (8)
-    gb1 = pp[I_KQB] * ub - kp0 * (X[4] - pp[I_P10])  # Eq. (9)
-    gb2 = -(pp[I_KQB] * ub + kp0 * (X[5] - pp[I_P20]))  # Eq. (10)
+    kpa = kp0
+    kpb = kp0
+    if pp[I_KP_U] != 0.0:  # the identification's leakage growing with the opening
+        kpa = kp0 * (1.0 + pp[I_KP_U] * abs(ua))
+        kpb = kp0 * (1.0 + pp[I_KP_U] * abs(ub))
+    ga1 = pp[I_KQA] * ua - kpa * (X[2] - pp[I_P10])  # Eq. (7)
+    ga2 = -(pp[I_KQA] * ua + kpa * (X[3] - pp[I_P20]))  # Eq. (8)
+    gb1 = pp[I_KQB] * ub - kpb * (X[4] - pp[I_P10])  # Eq. (9)
+    gb2 = -(pp[I_KQB] * ub + kpb * (X[5] - pp[I_P20]))  # Eq. (10)
     return ga1, ga2, gb1, gb2
 
 
