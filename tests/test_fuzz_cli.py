@@ -175,9 +175,33 @@ def reference_table(draw: st.DrawFn, scale: float) -> Any:
                 }
                 for _ in range(draw(st.integers(0, 2)))
             ]
-    if draw(st.integers(0, 9)) == 0:
-        tab["ramps"] = []
+    if draw(st.integers(0, 3)) == 0:
+        kind = draw(st.sampled_from(sorted(COMPONENT_KEYS)))
+        items = []
+        for _ in range(draw(st.integers(0, 2))):
+            item = {k: draw(v(scale)) for k, v in COMPONENT_KEYS[kind].items()}
+            if draw(st.integers(0, 7)) == 0:
+                item.pop(draw(st.sampled_from(sorted(item))))
+            items.append(item if draw(st.integers(0, 11)) else draw(scalar_values))
+        tab[kind] = items if draw(st.integers(0, 9)) else draw(any_values)
     return tab
+
+
+# The other kinds of reference, mostly plausible for a run of 0.02-1 s; csv files are
+# missing, a directory, or the scenario file itself read as CSV.
+COMPONENT_KEYS: dict[str, dict[str, Callable[[float], st.SearchStrategy[Any]]]] = {
+    "ramps": {"t": lambda s: near(0.01), "rate": lambda s: near(10 * s),
+              "duration": lambda s: near(0.02)},
+    "chirps": {"t": lambda s: near(0.01), "amplitude": near, "f0": lambda s: near(1.0),
+               "f1": lambda s: near(20.0), "duration": lambda s: near(0.02),
+               "sweep": lambda s: st.sampled_from(("log", "linear", "cubic"))},
+    "prbs": {"t": lambda s: near(0.01), "amplitude": near, "clock": lambda s: near(0.005),
+             "duration": lambda s: near(0.02), "seed": lambda s: near(3)},
+    "csv": {"file": lambda s: st.sampled_from(("sc.toml", "missing.csv", ".", "")),
+            "column": lambda s: st.sampled_from(("t", "name", "F")),
+            "time_column": lambda s: st.sampled_from(("t", '"name" = "fz"')),
+            "scale": near},
+}  # fmt: skip
 
 
 @st.composite

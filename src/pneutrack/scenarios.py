@@ -22,9 +22,22 @@ The name is a name, not a path (``pneutrack reproduce`` writes each run into
 ``OUT/<name>/<controller>``): letters, digits, '.', '_' and '-', a letter or digit first, at
 most 64 characters.
 
-Each reference is the sum of its steps ``height * 1(t >= t)`` and its sines
-``amplitude * sin(2 pi frequency (t - t0) + phase) * 1(t >= t0)``. A scenario whose
-references leave the rig's soft position limits or force limit ([safety] table) is refused.
+Each reference is the sum of its components, on either channel any number of each kind
+(:mod:`pneutrack.waveforms` computes them; ``docs/scenario-files.md`` has every key)::
+
+    steps  = [{ t, height }]                                  # height from t on
+    sines  = [{ t = 0.0, amplitude, frequency, phase = 0.0 }] # sin(2 pi f (t - t0) + phase)
+    ramps  = [{ t, rate, duration }]                          # N/s or m/s, then held
+    chirps = [{ t, amplitude, f0, f1, duration, sweep = "log" }]  # or "linear"
+    prbs   = [{ t, amplitude, clock, duration, seed }]        # +-amplitude, LFSR bits
+    csv    = [{ file, column, t = 0.0, time_column = "t", scale = 1.0 }]
+
+Every component is 0 before its ``t``, which (but for a sine) must not be after the end of
+the run. A ``csv`` file's path is relative to the scenario file's directory (or absolute);
+it is read with the scenario, and :meth:`Scenario.to_toml` writes its absolute path.
+:meth:`Scenario.check` refuses what a rig cannot run. Builtin: the paper's :data:`SCENARIOS`
+(what ``pneutrack reproduce`` runs) and the identification experiments
+:data:`IDENT_SCENARIOS` (``docs/identification-experiments.md``).
 
 The ``[paper]`` table is what the claims of :mod:`pneutrack.report.claims` select runs by:
 the scenarios of a figure (``figure`` without its panel, e.g. "Fig. 7"), the controllers the
@@ -39,7 +52,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -51,14 +64,34 @@ from numpy.typing import NDArray
 from pneutrack._types import CONTROLLERS
 from pneutrack.errors import ScenarioError
 from pneutrack.params import RigParams, read_toml
+from pneutrack.waveforms import (
+    KINDS,
+    REQUIRED,
+    SWEEPS,
+    Chirp,
+    Component,
+    CsvReplay,
+    Prbs,
+    Ramp,
+    Sine,
+    Step,
+    csv_columns,
+    prbs_length,
+)
 
 __all__ = [
+    "BUILTIN",
+    "IDENT_SCENARIOS",
     "MAX_SAMPLES",
     "SCENARIOS",
+    "Chirp",
+    "CsvReplay",
     "PaperInfo",
+    "Prbs",
+    "Ramp",
     "Scenario",
-    "Step",
     "Sine",
+    "Step",
     "load_scenario",
     "parse_scenario",
 ]
@@ -68,28 +101,12 @@ Array = NDArray[np.float64]
 # The longest run accepted: 4e6 samples (about 67 min at 1 kHz), ~1 GiB of 16 channels held
 # by the simulator or the real-time loop and their log.
 MAX_SAMPLES = 4_000_000
+#: The paper's scenarios, Figs. 7-10: what ``pneutrack reproduce`` runs.
 SCENARIOS = ("fig7a", "fig7b", "fig8a", "fig8b", "fig9a", "fig9b", "fig10a", "fig10b")
-_UNITS = {"F": "N", "x": "m"}
-
-
-@dataclass(frozen=True)
-class Step:
-    """A reference step of ``height`` [N or m] on ``channel`` ('F' or 'x') at ``t`` [s]."""
-
-    t: float
-    channel: str
-    height: float
-
-
-@dataclass(frozen=True)
-class Sine:
-    """``amplitude sin(2 pi frequency (t - t0) + phase)`` from ``t`` on, on ``channel``."""
-
-    t: float
-    channel: str
-    amplitude: float
-    frequency: float
-    phase: float = 0.0
+#: The identification experiments (``docs/identification-experiments.md``), not the paper's.
+IDENT_SCENARIOS = ("ident-hold", "ident-prbs", "ident-chirp", "ident-ramps")
+#: Every scenario shipped with the package, loadable by name.
+BUILTIN = SCENARIOS + IDENT_SCENARIOS
 
 
 _PANEL = re.compile(r"\s*\([^()]*\)\s*$")
@@ -144,6 +161,9 @@ class Scenario:
         diagnostics of :mod:`pneutrack.reproduce`); "" for a scenario of its own.
     source : str
         Where it was read from (not written by :meth:`to_toml`).
+    ramps, chirps, prbs, csv : tuple
+        The other kinds of reference components (:mod:`pneutrack.waveforms`), deviations
+        from (F0, x0) like the steps and sines.
     """
 
     name: str
@@ -155,6 +175,10 @@ class Scenario:
     paper: PaperInfo = PaperInfo()
     derived_from: str = ""
     source: str = ""
+    ramps: tuple[Ramp, ...] = ()
+    chirps: tuple[Chirp, ...] = ()
+    prbs: tuple[Prbs, ...] = ()
+    csv: tuple[CsvReplay, ...] = ()
 
     @property
     def paper_figure(self) -> str:
@@ -167,8 +191,18 @@ class Scenario:
         return self.paper.controllers
 
     @property
+    def components(self) -> tuple[Component, ...]:
+        """Every reference component, kind by kind in the order of :data:`KINDS`."""
+        return tuple(c for kind in KINDS for c in getattr(self, kind))
+
+    @property
     def reference_kind(self) -> str:
-        """'steps', 'sine/sine', 'step/sine' (both kinds of events) or 'none'."""
+        """'steps', 'sine/sine', 'step/sine' (both kinds of events) or 'none' for the
+        paper's kinds; with any other kind, the kinds present joined by '+' in the order of
+        :data:`KINDS` ('prbs', 'steps+ramps', 'chirps', 'csv')."""
+        kinds = [k for k in KINDS if getattr(self, k)]
+        if not set(kinds) <= {"steps", "sines"}:
+            return "+".join(kinds)
         if self.steps and self.sines:
             return "step/sine"
         if self.steps:
@@ -181,18 +215,18 @@ class Scenario:
                      if s.channel == channel and s.height != 0.0)  # fmt: skip
 
     def n_samples(self, rig: RigParams) -> int:
-        """Number of control samples: round(duration / Ts)."""
-        return max(1, int(round(self.duration / rig.timing.Ts)))
+        """Number of control samples: round(duration / Ts); a duration / Ts that overflows
+        a float (1.7e308 s) counts as 2^63 samples, refused by :meth:`references` too."""
+        n = self.duration / rig.timing.Ts
+        return max(1, int(round(n))) if n < 2.0**63 else 2**63
 
     def deviations(self, t: Array) -> Array:
-        """Reference deviations (F_ref - F0, x_ref - x0) at times ``t`` (n,), shape (n, 2)."""
+        """Reference deviations (F_ref - F0, x_ref - x0) at times ``t`` (n,), shape (n, 2):
+        the sum of every component's contribution (:mod:`pneutrack.waveforms`)."""
         out = np.zeros((len(t), 2))
         col = {"F": 0, "x": 1}
-        for s in self.steps:
-            out[:, col[s.channel]] += np.where(t >= s.t - 1e-12, s.height, 0.0)
-        for w in self.sines:
-            arg = 2.0 * math.pi * w.frequency * (t - w.t) + w.phase
-            out[:, col[w.channel]] += np.where(t >= w.t - 1e-12, w.amplitude * np.sin(arg), 0.0)
+        for c in self.components:
+            out[:, col[c.channel]] += c.at(t)
         return out
 
     def references(self, rig: RigParams) -> Array:
@@ -219,18 +253,30 @@ class Scenario:
         return r
 
     def check(self, rig: RigParams) -> None:
-        """Refuse references outside the soft position limits or the force limit.
+        """Refuse what ``rig`` cannot run: sines and chirps at or above the Nyquist
+        frequency, a PRBS clocked faster than Ts, and references that leave the soft
+        position limits or the force limit at any sample of the run (every component
+        summed, as :meth:`references` gives them).
 
         Raises
         ------
         ScenarioError
         """
-        nyquist = 0.5 / rig.timing.Ts
-        for w in self.sines:
-            if w.frequency >= nyquist:
+        Ts = rig.timing.Ts
+        nyquist = 0.5 / Ts
+        fast = [(f"a sine on {w.channel}_ref", w.frequency) for w in self.sines]
+        fast += [(f"a chirp on {c.channel}_ref", max(c.f0, c.f1)) for c in self.chirps]
+        for what, f in fast:
+            if f >= nyquist:
                 raise ScenarioError(
-                    f"scenario {self.name!r}: a sine on {w.channel}_ref at {w.frequency!r} Hz is "
-                    f"at or above the Nyquist frequency {nyquist:g} Hz of Ts = {rig.timing.Ts!r} s"
+                    f"scenario {self.name!r}: {what} at {f!r} Hz is at or above the "
+                    f"Nyquist frequency {nyquist:g} Hz of Ts = {Ts!r} s"
+                )
+        for p in self.prbs:
+            if p.clock < Ts * (1.0 - 1e-9):
+                raise ScenarioError(
+                    f"scenario {self.name!r}: a PRBS on {p.channel}_ref has clock = "
+                    f"{p.clock!r} s, allowed >= Ts = {Ts!r} s (one value per control sample)"
                 )
         r = self.references(rig)
         s = rig.safety
@@ -255,55 +301,61 @@ class Scenario:
 
     def with_duration(self, duration: float) -> Scenario:
         """Copy with another duration (steady windows clipped to it, empty ones dropped;
-        steps after its end dropped, as :func:`parse_scenario` refuses them: the cut
-        scenario's :meth:`to_toml` reads back)."""
+        components other than sines that start after its end dropped, as
+        :func:`parse_scenario` refuses them: the cut scenario's :meth:`to_toml` reads back)."""
         if not (math.isfinite(duration) and duration > 0):
             raise ScenarioError(f"duration = {duration!r}: must be > 0 s")
         windows = tuple((a, min(b, duration)) for a, b in self.steady if a < duration)
-        steps = tuple(s for s in self.steps if s.t <= duration)
-        return replace(self, duration=float(duration), steady=windows, steps=steps)
+        cut: dict[str, Any] = {
+            k: tuple(c for c in getattr(self, k) if c.t <= duration) for k in KINDS if k != "sines"
+        }
+        return replace(self, duration=float(duration), steady=windows, **cut)
 
     def to_toml(self) -> str:
-        """TOML text that :func:`parse_scenario` reads back to an equal scenario."""
-
-        def q(s: str) -> str:
-            return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
+        """TOML text that :func:`parse_scenario` reads back to an equal scenario (a ``csv``
+        component by its file's absolute path, read again)."""
         lines = [
-            f"name = {q(self.name)}",
-            f"description = {q(self.description)}",
+            f"name = {_q(self.name)}",
+            f"description = {_q(self.description)}",
             f"duration = {self.duration!r}",
         ]
         if self.derived_from:
-            lines.append(f"derived_from = {q(self.derived_from)}")
+            lines.append(f"derived_from = {_q(self.derived_from)}")
         pp = self.paper
         if pp != PaperInfo():
             lines.append("\n[paper]")
             if pp.figure:
-                lines.append(f"figure = {q(pp.figure)}")
+                lines.append(f"figure = {_q(pp.figure)}")
             if pp.controllers:
-                lines.append("controllers = [" + ", ".join(q(c) for c in pp.controllers) + "]")
+                lines.append("controllers = [" + ", ".join(_q(c) for c in pp.controllers) + "]")
             if pp.compare_with:
-                lines.append(f"compare_with = {q(pp.compare_with)}")
+                lines.append(f"compare_with = {_q(pp.compare_with)}")
         for ch in ("F", "x"):
-            steps = [s for s in self.steps if s.channel == ch]
-            sines = [w for w in self.sines if w.channel == ch]
-            if not (steps or sines):
-                continue
-            lines.append(f"\n[{ch}_ref]")
-            if steps:
-                items = ", ".join(f"{{ t = {s.t!r}, height = {s.height!r} }}" for s in steps)
-                lines.append(f"steps = [{items}]")
-            if sines:
-                items = ", ".join(
-                    f"{{ t = {w.t!r}, amplitude = {w.amplitude!r}, frequency = {w.frequency!r}, "
-                    f"phase = {w.phase!r} }}"
-                    for w in sines
-                )
-                lines.append(f"sines = [{items}]")
+            table = []
+            for kind, cls in KINDS.items():
+                items = [c for c in getattr(self, kind) if c.channel == ch]
+                if items:
+                    text = ", ".join(_toml_item(c, cls.KEYS) for c in items)
+                    table.append(f"{kind} = [{text}]")
+            if table:
+                lines += [f"\n[{ch}_ref]", *table]
         lines.append("\n[metrics]")
         lines.append("steady = [" + ", ".join(f"[{a!r}, {b!r}]" for a, b in self.steady) + "]")
         return "\n".join(lines) + "\n"
+
+
+def _q(s: str) -> str:
+    """A TOML basic string."""
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _toml_item(c: Component, keys: tuple[tuple[str, str, object], ...]) -> str:
+    """``{ key = value, ... }`` of a component, every key of ``keys`` in order."""
+    parts = []
+    for key, _, _ in keys:
+        v = getattr(c, key)
+        parts.append(f"{key} = {_q(v) if isinstance(v, str) else repr(v)}")
+    return "{ " + ", ".join(parts) + " }"
 
 
 def _num(
@@ -318,7 +370,9 @@ def _num(
     return float(value)
 
 
-def _keys(where: str, table: Mapping[str, Any], allowed: set[str], required: set[str]) -> None:
+def _keys(
+    where: str, table: Mapping[str, Any], allowed: set[str], required: Collection[str]
+) -> None:
     for k in table:
         if k not in allowed:
             raise ScenarioError(f"{where}: unknown key {k!r}, allowed {', '.join(sorted(allowed))}")
@@ -335,27 +389,29 @@ def _array(where: str, key: str, table: Mapping[str, Any], what: str) -> list[An
     return value
 
 
-def parse_scenario(data: Mapping[str, Any], source: str = "<data>") -> Scenario:
+def parse_scenario(
+    data: Mapping[str, Any], source: str = "<data>", base: str | Path | None = None
+) -> Scenario:
     """Build a scenario from parsed TOML; every key is checked.
+
+    Parameters
+    ----------
+    data : mapping
+        The parsed TOML.
+    source : str
+        Where it came from (:attr:`Scenario.source`; messages name it before the name).
+    base : path, optional
+        The directory a ``csv`` component's relative ``file`` is relative to (the scenario
+        file's; :func:`load_scenario` gives it). Default: the current directory.
 
     Raises
     ------
     ScenarioError
-        Unknown or missing keys, wrong types, non-positive duration or frequency, windows
-        outside the run.
+        Unknown or missing keys, wrong types or values (``docs/scenario-files.md``), windows
+        outside the run, a ``csv`` file missing, without its columns, or not numbers.
     """
-    top = {
-        "name",
-        "description",
-        "duration",
-        "derived_from",
-        "paper",
-        "paper_figure",
-        "paper_controllers",
-        "F_ref",
-        "x_ref",
-        "metrics",
-    }
+    top = {"name", "description", "duration", "derived_from", "paper", "paper_figure",
+           "paper_controllers", "F_ref", "x_ref", "metrics"}  # fmt: skip
     _keys(f"scenario {source}", data, top, {"name", "duration"})
     name = data["name"]
     if not isinstance(name, str) or not name:
@@ -367,39 +423,20 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<data>") -> Scenario:
     desc = data.get("description", "")
     if not isinstance(desc, str):
         raise ScenarioError(f"{where}: description must be a string")
-    steps: list[Step] = []
-    sines: list[Sine] = []
+    found: dict[str, list[Any]] = {k: [] for k in KINDS}  # kind -> its components
     for ch in ("F", "x"):
         tab = data.get(f"{ch}_ref", {})
         tw = f"{where} [{ch}_ref]"
         if not isinstance(tab, Mapping):
             raise ScenarioError(f"{tw} must be a table")
-        _keys(tw, tab, {"steps", "sines"}, set())
-        for i, st in enumerate(_array(tw, "steps", tab, "tables { t, height }")):
-            w = f"{tw} steps[{i}]"
-            if not isinstance(st, Mapping):
-                raise ScenarioError(f"{w} must be a table {{ t = ..., height = ... }}")
-            _keys(w, st, {"t", "height"}, {"t", "height"})
-            t = _num(w, "t", st["t"], non_negative=True)
-            if t > duration:
-                raise ScenarioError(f"{w}: t = {t} s is after the end of the run ({duration} s)")
-            steps.append(Step(t, ch, _num(w, "height", st["height"])))
-        for i, sn in enumerate(
-            _array(tw, "sines", tab, "tables { t, amplitude, frequency, phase }")
-        ):
-            w = f"{tw} sines[{i}]"
-            if not isinstance(sn, Mapping):
-                raise ScenarioError(f"{w} must be a table {{ t, amplitude, frequency, phase }}")
-            _keys(w, sn, {"t", "amplitude", "frequency", "phase"}, {"amplitude", "frequency"})
-            sines.append(
-                Sine(
-                    _num(w, "t", sn.get("t", 0.0), non_negative=True),
-                    ch,
-                    _num(w, "amplitude", sn["amplitude"]),
-                    _num(w, "frequency", sn["frequency"], positive=True),
-                    _num(w, "phase", sn.get("phase", 0.0)),
-                )
-            )
+        _keys(tw, tab, set(KINDS), set())
+        for kind, cls in KINDS.items():
+            shape = "{ " + ", ".join(k for k, _, _ in cls.KEYS) + " }"
+            for i, item in enumerate(_array(tw, kind, tab, f"tables {shape}")):
+                w = f"{tw} {kind}[{i}]"
+                if not isinstance(item, Mapping):
+                    raise ScenarioError(f"{w} must be a table {shape}")
+                found[kind].append(_component(w, cls, ch, item, duration, base))
     met = data.get("metrics", {})
     if not isinstance(met, Mapping):
         raise ScenarioError(f"{where} [metrics] must be a table")
@@ -420,9 +457,64 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<data>") -> Scenario:
             f"{where}: derived_from = {derived!r} must be the name of another scenario"
         )
     return Scenario(
-        name, desc, duration, tuple(steps), tuple(sines), tuple(windows),
+        name, desc, duration, tuple(found["steps"]), tuple(found["sines"]), tuple(windows),
         _parse_paper(where, name, data), derived, source,
+        **{k: tuple(v) for k, v in found.items() if k not in ("steps", "sines")},
     )  # fmt: skip
+
+
+def _component(
+    w: str,
+    cls: type[Component],
+    channel: str,
+    item: Mapping[str, Any],
+    duration: float,
+    base: str | Path | None,
+) -> Component:
+    """One component of kind ``cls`` from its TOML table (``w`` names it in messages)."""
+    _keys(w, item, {k for k, _, _ in cls.KEYS}, [k for k, _, d in cls.KEYS if d is REQUIRED])
+    kw: dict[str, Any] = {}
+    for key, kind, default in cls.KEYS:
+        v = item.get(key, default)
+        if kind == "seed":
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ScenarioError(f"{w}: {key} = {v!r} must be an integer >= 0")
+        elif kind == "sweep":
+            if v not in SWEEPS:
+                raise ScenarioError(f"{w}: {key} = {v!r}, allowed {', '.join(SWEEPS)}")
+        elif kind == "text":
+            if not (isinstance(v, str) and v):
+                raise ScenarioError(f"{w}: {key} = {v!r} must be a non-empty string")
+        else:
+            v = _num(w, key, v, positive=kind == "positive", non_negative=kind == "time")
+        kw[key] = v
+    if cls is not Sine and kw["t"] > duration:
+        raise ScenarioError(f"{w}: t = {kw['t']} s is after the end of the run ({duration} s)")
+    if cls is Prbs:
+        try:
+            prbs_length(kw["duration"], kw["clock"])
+        except ScenarioError as exc:
+            raise ScenarioError(f"{w}: {exc}") from None
+    if cls is CsvReplay:
+        name = kw["file"]
+        try:
+            kw["file"] = str(((Path.cwd() if base is None else Path(base)) / name).resolve())
+        except (OSError, ValueError) as exc:  # e.g. a NUL in the name
+            raise ScenarioError(f"{w}: file = {name!r} is not a usable path: {exc}") from None
+        kw["times"], kw["values"] = _read_csv(f"{w} file {kw['file']!r}", kw)
+    return cls(channel=channel, **kw)
+
+
+def _read_csv(w: str, kw: Mapping[str, Any]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The time and value columns a ``csv`` component names, from its file."""
+    try:
+        text = Path(kw["file"]).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"{w} not found") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ScenarioError(f"{w} cannot be read: {exc}") from None
+    times, values = csv_columns(text, kw["time_column"], kw["column"], w)
+    return tuple(times.tolist()), tuple(values.tolist())
 
 
 def _parse_paper(where: str, name: str, data: Mapping[str, Any]) -> PaperInfo:
@@ -468,7 +560,7 @@ def _parse_paper(where: str, name: str, data: Mapping[str, Any]) -> PaperInfo:
 
 
 def load_scenario(name_or_path: str | Path, rig: RigParams | None = None) -> Scenario:
-    """A builtin scenario by name (see :data:`SCENARIOS`) or a TOML file by path.
+    """A builtin scenario by name (see :data:`BUILTIN`) or a TOML file by path.
 
     With ``rig`` the references are checked against its [safety] limits.
 
@@ -478,7 +570,7 @@ def load_scenario(name_or_path: str | Path, rig: RigParams | None = None) -> Sce
         Unknown name, unreadable or malformed file, or references outside the limits.
     """
     key = str(name_or_path)
-    if key in SCENARIOS:
+    if key in BUILTIN:
         text = (
             resources.files("pneutrack")
             .joinpath("data", "scenarios", f"{key}.toml")
@@ -490,11 +582,11 @@ def load_scenario(name_or_path: str | Path, rig: RigParams | None = None) -> Sce
         p = Path(key)
         if not (p.suffix == ".toml" or p.exists()):
             raise ScenarioError(
-                f"unknown scenario {key!r}: allowed {', '.join(SCENARIOS)} or a .toml file"
+                f"unknown scenario {key!r}: allowed {', '.join(BUILTIN)} or a .toml file"
             )
         data = read_toml(p, "scenario file", ScenarioError)
         source = str(p)
-    sc = parse_scenario(data, source)
+    sc = parse_scenario(data, source, None if key in BUILTIN else Path(key).parent)
     if rig is not None:
         sc.check(rig)
     return sc

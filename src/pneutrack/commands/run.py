@@ -67,7 +67,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "server's key from $PNEUTRACK_RIG_KEY (hex)",
     )
     p.add_argument(
-        "--scenario", required=True, metavar="NAME|FILE", help="fig7a ... fig10b or a TOML file"
+        "--scenario",
+        required=True,
+        metavar="NAME|FILE",
+        help="a builtin (fig7a ... fig10b, ident-hold ... ident-ramps) or a TOML file",
     )
     add_controller(p)
     add_rig(p)

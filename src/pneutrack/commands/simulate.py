@@ -29,7 +29,10 @@ HELP = "simulate one scenario with one controller; writes DIR/log.csv and DIR/ma
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
-        "--scenario", required=True, metavar="NAME|FILE", help="fig7a ... fig10b or a TOML file"
+        "--scenario",
+        required=True,
+        metavar="NAME|FILE",
+        help="a builtin (fig7a ... fig10b, ident-hold ... ident-ramps) or a TOML file",
     )
     add_controller(p)
     add_plant(p)
