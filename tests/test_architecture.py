@@ -29,6 +29,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("package", frozenset({"__init__"})),
     ("rig files from catalogue data", frozenset({"catalogue"})),
     ("shared", frozenset({"lti", "sensors", "results", "scenarios"})),
+    ("measured data", frozenset({"measured"})),
     ("plant", frozenset({"plant"})),
     ("linear model and sampled plant", frozenset({"linear", "sampled"})),
     ("design", frozenset({"design"})),
