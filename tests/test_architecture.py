@@ -31,6 +31,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("reference waveforms", frozenset({"waveforms"})),
     ("shared", frozenset({"lti", "sensors", "results", "scenarios"})),
     ("experiment plans", frozenset({"experiments"})),
+    ("measured data", frozenset({"measured"})),
     ("plant", frozenset({"plant"})),
     ("linear model and sampled plant", frozenset({"linear", "sampled"})),
     ("identification", frozenset({"identify"})),
