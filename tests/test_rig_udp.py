@@ -356,6 +356,7 @@ def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
             log=log,
             on_sample=kill,
         )
+        assert "t" in killed, f"the loop ended before the kill at sample 500: {res.status}"
         stopped = time.perf_counter() - killed["t"]
     finally:
         log.close()

@@ -31,6 +31,7 @@ COMMANDS = (
     "run",
     "rig_server",
     "rig",
+    "identify",
 )
 
 
