@@ -404,3 +404,17 @@ def test_design_writes_the_robustness_figure(tmp_path: Path) -> None:
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stdout == ""
+
+
+def test_a_loop_too_stiff_to_sample_counts_as_unstable_not_as_a_warning() -> None:
+    """Fuzz-found: with K_PX = 1e5 and 1 kHz valves the rig's loop with k_qb 10 % high has
+    cond(A) ~ 1e18, eigenvalues that look stable, and sampled powers that overflow. Its
+    sampled spectral radius (1.008) says the steps grow: its interaction is None."""
+    import warnings
+
+    rig = RigParams().with_overrides(valve={"bandwidth_hz": 1000.0}, design={"K_PX": 1e5})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = robustness(design(rig), "proposed", "rig")
+    row = next(i for i in r.decoupling if i.gain == "k_qb" and i.error == 0.1)
+    assert row.x_peak is None and row.F_peak is None

@@ -499,9 +499,17 @@ def _interactions(plants: list[SS], controller: SS) -> list[tuple[float, float] 
     out: list[tuple[float, float] | None] = [None] * len(plants)
     idx = [i for i, ok in enumerate(stable) if ok]
     if idx:
-        peaks = _step_peaks([discretize(cont[i], STEP_DT, "zoh") for i in idx])
-        for i, p in zip(idx, peaks, strict=True):
-            out[i] = (FORCE_STEP * float(p[1, 0]), POSITION_STEP * float(p[0, 1]))
+        # A loop stable by its eigenvalues can still be so stiff or non-normal (a huge K_PX
+        # with fast valves) that its sampled powers overflow in double precision: its steps
+        # are not computable and it counts as unstable here (None), never as a warning.
+        sampled = [discretize(cont[i], STEP_DT, "zoh") for i in idx]
+        rho = [float(np.max(np.abs(np.linalg.eigvals(g.A)))) for g in sampled]
+        with np.errstate(over="ignore", invalid="ignore"):
+            peaks = _step_peaks(sampled)
+        for i, p, r in zip(idx, peaks, rho, strict=True):
+            fx, ff = FORCE_STEP * float(p[1, 0]), POSITION_STEP * float(p[0, 1])
+            ok = r < 1.0 and np.isfinite(fx) and np.isfinite(ff)
+            out[i] = (fx, ff) if ok else None
     return out
 
 
