@@ -495,27 +495,20 @@ def interaction(plant: SS, controller: SS) -> tuple[float, float] | None:
 
 def _interactions(plants: list[SS], controller: SS) -> list[tuple[float, float] | None]:
     cont = [_reference_loop(P, controller, 2) for P in plants]
-    stable = [_is_stable(np.asarray(np.linalg.eigvals(g.A), dtype=np.complex128)) for g in cont]
     out: list[tuple[float, float] | None] = [None] * len(plants)
-    idx = [i for i, ok in enumerate(stable) if ok]
-    if idx:
-        # A loop stable by its eigenvalues can still be so stiff or non-normal (a huge K_PX
-        # with fast valves) that its sampled powers overflow in double precision: its steps
-        # are not computable and it counts as unstable here (None), never as a warning.
+    idx = [i for i, g in enumerate(cont) if _is_stable(np.linalg.eigvals(g.A).astype(complex))]
+    if idx:  # a loop too stiff to sample (its powers grow or overflow) counts as unstable
         sampled = [discretize(cont[i], STEP_DT, "zoh") for i in idx]
-        rho = [float(np.max(np.abs(np.linalg.eigvals(g.A)))) for g in sampled]
         with np.errstate(over="ignore", invalid="ignore"):
             peaks = _step_peaks(sampled)
-        for i, p, r in zip(idx, peaks, rho, strict=True):
+        for i, p, g in zip(idx, peaks, sampled, strict=True):
             fx, ff = FORCE_STEP * float(p[1, 0]), POSITION_STEP * float(p[0, 1])
-            ok = r < 1.0 and np.isfinite(fx) and np.isfinite(ff)
+            ok = np.max(np.abs(np.linalg.eigvals(g.A))) < 1.0 and np.isfinite(fx + ff)
             out[i] = (fx, ff) if ok else None
     return out
 
 
-# ----------------------------------------------------------------------------------------
-# The paper's controllers
-# ----------------------------------------------------------------------------------------
+# The paper's controllers --------------------------------------------------------------
 
 
 @functools.lru_cache(maxsize=32)
