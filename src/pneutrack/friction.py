@@ -123,6 +123,15 @@ def _start_trial(fc: Array, q: float, sgn: float, a: float) -> None:  # pragma: 
     fc[_PHASE] = 0.0
 
 
+@njit(cache=True, inline="always")
+def _x_mean(fc: Array, navg: int) -> float:  # pragma: no cover - compiled
+    """Mean of the last ``navg`` position readings (the ring)."""
+    s = 0.0
+    for i in range(navg):
+        s += fc[_XBUF + i]
+    return s / navg
+
+
 @njit(cache=True)
 def friction_override(
     fc: Array, raw_x: float, w: Array, v0: float, v1: float, c: Array
@@ -156,19 +165,15 @@ def friction_override(
     c[1] = v1
     if fc[FC_MODE] == 0.0 and fc[_NCONST] < fc[_N_ENTER]:
         return
-    nx = int(fc[_XN])
     if fc[FC_MODE] == 0.0:
-        if nx < navg:
+        if fc[_XN] < navg:
             return
         lo = fc[_XBUF]
         hi = fc[_XBUF]
         for i in range(1, navg):
             lo = min(lo, fc[_XBUF + i])
             hi = max(hi, fc[_XBUF + i])
-        xav = 0.0
-        for i in range(navg):
-            xav += fc[_XBUF + i]
-        if hi - lo > 1.01 * lsb or abs(raw_x - xav / navg) <= fc[_BAND]:
+        if hi - lo > 1.01 * lsb or abs(raw_x - _x_mean(fc, navg)) <= fc[_BAND]:
             return  # moving, or stuck on target: nothing to finish yet
         fc[FC_MODE] = 1.0
         _start_trial(fc, 0.0, 1.0, 1.0)  # a rest phase first
@@ -184,10 +189,7 @@ def friction_override(
     a_now = max(0.05, min(fc[_AMP], min(b_hi, -b_lo) / bmax))
     trial_len = 2.0 * fc[_NON] + fc[_REST]
     if fc[_PHASE] < 0.0 or fc[_PHASE] >= trial_len:
-        xav = 0.0
-        for i in range(navg):
-            xav += fc[_XBUF + i]
-        xav /= navg
+        xav = _x_mean(fc, navg)
         e = raw_x - xav
         if fc[FC_MODE] == 2.0 and abs(e) > fc[_BAND_EXIT]:
             fc[FC_MODE] = 1.0
@@ -292,7 +294,7 @@ class FrictionCompensation:
         q = eq11(rig.paper)
         return cls(
             F_s=rig.friction.F_s,
-            x_lsb=(s.x_max - s.x_min) / (2**s.x_bits - 1),
+            x_lsb=s.lsb("x"),
             k_qa=q.k_qa,
             k_qb=q.k_qb,
             g=q.g,
