@@ -59,7 +59,7 @@ def main() -> None:
     for _ in range(max(5, args.reps)):
         t0 = time.perf_counter()
         for d in logs:
-            seg = segment_states(d.x, d.F, d.Ts, 500)
+            seg = segment_states(d.x, d.F, d.Ts, 500, rig.sensors.lsb("x"))
             X0 = np.zeros((seg.m, 10))
             initial_states(pp, seg.x0, seg.v0, seg.F0, np.zeros(seg.m), np.zeros((0, 4)), X0)
             out = np.zeros((d.x.shape[0], 2))

@@ -98,14 +98,10 @@ def test_a_csv_of_other_software_fits_as_its_run_directory(
     write_csv(run, csv, parse_columns(spec))
     other = read_measured(csv, parse_columns(spec))
 
-    def data(log: object) -> FitData:
-        u = np.column_stack([log.u_a, log.u_b])  # type: ignore[attr-defined]
-        return FitData("x", RIG.timing.Ts, u, log.x, log.F)  # type: ignore[attr-defined]
-
     np.testing.assert_allclose(other.x, run.x, rtol=1e-12)  # the data, to round-off
     np.testing.assert_allclose(other.F, run.F, rtol=1e-12)
-    a = fit(RIG, [data(run)], max_nfev=4)
-    b = fit(RIG, [data(other)], max_nfev=4)
+    a = fit(RIG, [FitData.from_measured("x", run, RIG.timing.Ts)], max_nfev=4)
+    b = fit(RIG, [FitData.from_measured("x", other, RIG.timing.Ts)], max_nfev=4)
     # The same fit: the round-off of the units moves the optimizer's path by far less than
     # the standard errors (about 1e-3 of each value here).
     np.testing.assert_allclose(a.estimate, b.estimate, rtol=1e-4, atol=1e-12)

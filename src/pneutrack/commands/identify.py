@@ -77,8 +77,6 @@ def run(args: argparse.Namespace) -> int:
                 "replace it, or another directory"
             )
 
-    import numpy as np
-
     from pneutrack.commands._common import load_rig_args
     from pneutrack.identify.fit import FitData, fit
     from pneutrack.identify.output import fit_json, rig_toml_text, table
@@ -95,8 +93,7 @@ def run(args: argparse.Namespace) -> int:
                 f"{path}: sampled at {log.Ts:g} s, the rig file's [timing] Ts is "
                 f"{rig.timing.Ts:g} s: give the rig file the log was taken with"
             )
-        u = np.ascontiguousarray(np.column_stack([log.u_a, log.u_b]))
-        data.append(FitData(Path(path).name, rig.timing.Ts, u, log.x, log.F, log.P))
+        data.append(FitData.from_measured(Path(path).name, log, rig.timing.Ts))
     result = fit(rig, data, segment=args.segment)
     sources = [str(p) for p in args.logs]
     out.mkdir(parents=True, exist_ok=True)

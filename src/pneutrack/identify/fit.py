@@ -48,6 +48,7 @@ from pneutrack.identify.model import (
     segment_states,
     valve_filter,
 )
+from pneutrack.measured import MeasuredLog
 from pneutrack.params import RigParams
 
 __all__ = ["FitData", "FitResult", "fit", "base_theta"]
@@ -81,6 +82,13 @@ class FitData:
     x: Array
     F: Array
     P: Array | None = None
+
+    @classmethod
+    def from_measured(cls, name: str, log: MeasuredLog, Ts: float) -> FitData:
+        """The measured columns of ``log`` (:func:`pneutrack.measured.read_measured`),
+        sampled at ``Ts`` [s] (the rig file's, which the log's was checked against)."""
+        u = np.ascontiguousarray(np.column_stack([log.u_a, log.u_b]))
+        return cls(name, Ts, u, log.x, log.F, log.P)
 
 
 def base_theta(rig: RigParams) -> Array:
@@ -155,22 +163,28 @@ class FitResult:
 class _Prepared:
     data: FitData
     seg: Segments
-    idx: np.ndarray
-    rows: int
+    idx: np.ndarray  # the samples compared, segment after segment
+    offsets: np.ndarray  # (m + 1,) where each segment's rows start in idx
     X0: Array
     out: Array
     nd: int  # drive variables of this experiment (0 with pressures)
 
+    @property
+    def rows(self) -> int:
+        return int(self.idx.shape[0])
+
 
 def _prepare(d: FitData, seg_len: int, stride: int, rig: RigParams, valves: bool) -> _Prepared:
-    seg = segment_states(d.x, d.F, d.Ts, seg_len, d.P)
+    seg = segment_states(d.x, d.F, d.Ts, seg_len, rig.sensors.lsb("x"), d.P)
     if valves:
         d = FitData(d.name, d.Ts, valve_filter(d.u, rig), d.x, d.F, d.P)
     idx = np.concatenate(
         [s + np.arange(0, ln, stride) for s, ln in zip(seg.starts, seg.lengths, strict=True)]
     )
+    # replay() writes a row at every stride-th sample of a segment: ceil(length / stride).
+    offsets = np.concatenate([[0], np.cumsum(-(-seg.lengths // stride))])
     m = seg.m
-    return _Prepared(d, seg, idx, idx.shape[0], np.zeros((m, 10)), np.zeros((idx.shape[0], 2)),
+    return _Prepared(d, seg, idx, offsets, np.zeros((m, 10)), np.zeros((idx.shape[0], 2)),
                      0 if d.P is not None else m)  # fmt: skip
 
 
@@ -201,10 +215,8 @@ def fit(
     seg_len = max(20, round(segment / Ts))
     preps = [_prepare(d, seg_len, stride, rig, valves) for d in data]
     s = rig.sensors
-    x_lsb = (s.x_max - s.x_min) / (2**s.x_bits - 1)
-    F_lsb = (s.F_max - s.F_min) / (2**s.F_bits - 1)
-    sx = math.sqrt(s.x_noise**2 + x_lsb**2 / 12.0)
-    sF = math.sqrt(s.F_noise**2 + F_lsb**2 / 12.0)
+    sx = math.sqrt(s.x_noise**2 + s.lsb("x") ** 2 / 12.0)
+    sF = math.sqrt(s.F_noise**2 + s.lsb("F") ** 2 / 12.0)
     base = base_theta(rig)
     nsub = substeps
     h = Ts / nsub
@@ -260,9 +272,7 @@ def fit(
     row, col = 0, _NG
     for p in preps:
         for j in range(p.nd):
-            seg = p.seg
-            a = int(np.sum(np.ceil(seg.lengths[:j] / stride)))
-            b = a + int(np.ceil(seg.lengths[j] / stride))
+            a, b = int(p.offsets[j]), int(p.offsets[j + 1])
             sp[row + a : row + b, col + j] = 1
             sp[row + p.rows + a : row + p.rows + b, col + j] = 1
         row += 2 * p.rows
@@ -290,7 +300,7 @@ def fit(
     ident = rel <= NOT_DETERMINED
     ident[7:9] = se[7:9] <= 0.05
     ident[9] = se[9] <= 0.5
-    rf = residuals(z)
+    rf = res.fun  # the residuals at the solution
     rms: dict[str, dict[str, float]] = {}
     row = 0
     for p in preps:

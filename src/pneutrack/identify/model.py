@@ -146,9 +146,16 @@ class Segments:
 
 
 def segment_states(
-    x: Array, F: Array, Ts: float, seg_len: int, P: Array | None = None, n_fit: int = 10
+    x: Array,
+    F: Array,
+    Ts: float,
+    seg_len: int,
+    x_lsb: float,
+    P: Array | None = None,
+    n_fit: int = 10,
 ) -> Segments:
-    """Cut ``n`` samples into segments of ``seg_len`` and measure their initial states."""
+    """Cut ``n`` samples into segments of ``seg_len`` and measure their initial states;
+    ``x_lsb`` [m] is the position sensor's count (a rest reads constant to a count)."""
     n = x.shape[0]
     starts = np.arange(0, n - seg_len // 2, seg_len, dtype=np.int64)
     lengths = np.minimum(seg_len, n - starts).astype(np.int64)
@@ -162,7 +169,7 @@ def segment_states(
         x0[j] = icpt
         # A resting piston reads a constant up to noise: a slope under 2 counts over the
         # window is taken as rest.
-        v0[j] = slope if abs(slope) * tt[-1] > 2.0 * 7.3e-5 else 0.0
+        v0[j] = slope if abs(slope) * tt[-1] > 2.0 * x_lsb else 0.0
         F0[j] = float(np.mean(F[w.start : min(n, w.start + 3)]))
     P0 = None if P is None else np.ascontiguousarray(P[starts])
     return Segments(starts, lengths, x0, v0, F0, P0)
