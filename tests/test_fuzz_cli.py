@@ -332,6 +332,18 @@ def plausible_rig(draw: st.DrawFn) -> bytes:
     return toml_document(doc).encode()
 
 
+def rig_option(draw: st.DrawFn, files: dict[str, bytes]) -> list[str]:
+    """``--rig`` of a command that takes one: a plausible rig file (2 in 10), any rig file
+    (1 in 10), a missing one (1 in 10), or none; the file goes into ``files``."""
+    roll = draw(st.integers(0, 9))
+    if roll == 3:
+        return ["--rig=missing.toml"]
+    if roll > 3:
+        return []
+    files["rig.toml"] = draw(plausible_rig() if roll < 2 else rig_file_text())
+    return ["--rig=rig.toml"]
+
+
 def rig_and_scenario(draw: st.DrawFn) -> tuple[dict[str, bytes], list[str]]:
     files: dict[str, bytes] = {}
     argv: list[str] = []
@@ -639,16 +651,7 @@ def reproduce_case(
     draw: st.DrawFn,
 ) -> tuple[dict[str, bytes], list[str], Callable[[Path], None], int | None]:
     files: dict[str, bytes] = {}
-    argv = ["reproduce"]
-    roll = draw(st.integers(0, 9))
-    if roll < 2:
-        files["rig.toml"] = draw(plausible_rig())
-        argv.append("--rig=rig.toml")
-    elif roll == 2:
-        files["rig.toml"] = draw(rig_file_text())
-        argv.append("--rig=rig.toml")
-    elif roll == 3:
-        argv.append("--rig=missing.toml")
+    argv = ["reproduce", *rig_option(draw, files)]
     scenarios = draw(reproduce_scenarios)
     if "sc.toml" in scenarios:
         files["sc.toml"] = draw(scenario_file_text())
@@ -714,16 +717,7 @@ KEY_FILES = {
 @st.composite
 def rig_server_case(draw: st.DrawFn) -> tuple[dict[str, bytes], list[str], Callable[[Path], None]]:
     files: dict[str, bytes] = {}
-    argv = ["rig-server"]
-    roll = draw(st.integers(0, 9))
-    if roll < 2:
-        files["rig.toml"] = draw(plausible_rig())
-        argv.append("--rig=rig.toml")
-    elif roll == 2:
-        files["rig.toml"] = draw(rig_file_text())
-        argv.append("--rig=rig.toml")
-    elif roll == 3:
-        argv.append("--rig=missing.toml")
+    argv = ["rig-server", *rig_option(draw, files)]
     # IP literals and /etc/hosts names only: no name is sent to a resolver
     hosts = ("127.0.0.1",) * 4 + ("localhost", "::1", "0.0.0.0", "192.0.2.1", "")
     argv += flag(draw, "--host", st.sampled_from(hosts), 2)
