@@ -524,15 +524,25 @@ def test_a_log_on_a_full_disk_stops_a_real_time_run_within_100_ms(
 ) -> None:
     """On the real clock at 1 kHz, nothing synchronized with the writer thread: the run
     ends within 100 ms of the chunk that the full disk refused."""
+    # The fsync in route_to_dev_full may stall the loop on a loaded machine; this test is
+    # about the log, so the watchdog gets room for that stall (it has its own tests).
+    rig = rig.with_overrides(safety={**NO_LIMIT, "watchdog_missed": 10_000})
     path = tmp_path / "log.csv"
     log = ChunkedLog(path, LOOP_CHANNELS, chunk=50)
     queued_at: list[int] = []
+    queued_k: list[int] = []
+    routed: list[int] = []
 
     def disk_fills(k: int) -> None:
-        if k == 100:
-            route_to_dev_full(log)  # the next chunk (rows 101..150) fails
-        if k == 150:
+        # Rows, not samples: the sync in route_to_dev_full can make the loop skip
+        # deadlines, so sample 150 need not exist; the failing chunk is the first one
+        # queued after the route, whatever sample completes it.
+        if not routed and k >= 100:
+            route_to_dev_full(log)  # the next chunk (the next 50 rows) fails
+            routed.append(log.rows_queued)
+        elif routed and not queued_at and log.rows_queued > routed[0]:
             queued_at.append(time.monotonic_ns())
+            queued_k.append(k)
 
     be = SimBackend(plant, seed=0, n_samples=2100)
     t0 = time.monotonic()
@@ -544,9 +554,8 @@ def test_a_log_on_a_full_disk_stops_a_real_time_run_within_100_ms(
     log.close()
     assert res.status.startswith("log failure: ") and "No space left on device" in res.status
     assert (ended - queued_at[0]) * 1e-9 < 0.1, "the loop ran on for 100 ms on a failed log"
-    # Samples, not rows: the sync in route_to_dev_full can make the loop skip deadlines.
     k_last = round(res["t"][-1] / rig.timing.Ts)
-    assert 150 <= k_last < 150 + round(0.1 / rig.timing.Ts)
+    assert queued_k[0] <= k_last < queued_k[0] + round(0.1 / rig.timing.Ts)
     assert time.monotonic() - t0 < 1.0  # not the 2 s of the scenario
     c = be.calibration.centre_counts
     assert be.held_counts == (c, c)
