@@ -76,7 +76,7 @@ def test_the_fit_recovers_its_own_model_class_from_far_away(
                "k_p0": RIG.paper.k_p0 * 2.0, "B": 150.0, "F_c": 15.0},
         friction={"F_s": 25.0, "v_s": 0.02},
     )  # fmt: skip
-    r = fit(base, model_class_logs, valves=False, max_nfev=60)
+    r = fit(base, model_class_logs, model="paper", valves=False, max_nfev=60)
     assert r.names == PARAMS
     for i, name in enumerate(PARAMS[:7]):
         assert r.estimate[i] == pytest.approx(true[i], rel=0.03), name

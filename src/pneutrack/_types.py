@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "Array",
+    "FIT_MODELS",
     "CArray",
     "BoolArray",
     "CHANNELS",
@@ -80,6 +81,10 @@ METHODS: tuple[str, ...] = ("tustin", "zoh")
 
 PLANTS: tuple[str, ...] = ("paper", "rig")
 """Plant models: the paper's Eqs. (1)-(10), and the virtual rig."""
+
+FIT_MODELS: tuple[str, ...] = ("rig", "paper")
+"""Models ``identify`` fits: the rig file's orifice valves, or the linear flows of Eqs.
+(7)-(10) (:data:`pneutrack.identify.model.MODELS`)."""
 
 OVERRUN_POLICIES: tuple[str, ...] = ("skip", "catch-up")
 """What a real-time loop does after a cycle overruns the next deadline."""

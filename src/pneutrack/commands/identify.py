@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from pneutrack._types import FIT_MODELS
 from pneutrack.commands._common import add_rig, non_empty_path, positive_float
 
 NAME = "identify"
@@ -37,6 +38,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--pressures", action="store_true",
         help="use the logged chamber pressures (P_a1, P_a2, P_b1, P_b2) where present",
+    )  # fmt: skip
+    p.add_argument(
+        "--model", choices=FIT_MODELS, default="rig",
+        help="the plant the fit simulates: 'rig', the rig file's orifice valves (default); "
+        "'paper', the linear valve flows of Eqs. (7)-(10) (docs/identify.md)",
     )  # fmt: skip
     p.add_argument(
         "--segment", type=positive_float, default=0.5, metavar="S",
@@ -94,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
                 f"{rig.timing.Ts:g} s: give the rig file the log was taken with"
             )
         data.append(FitData.from_measured(Path(path).name, log, rig.timing.Ts))
-    result = fit(rig, data, segment=args.segment)
+    result = fit(rig, data, model=args.model, segment=args.segment)
     sources = [str(p) for p in args.logs]
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "rig.toml", rig_toml_text(rig, result, sources))

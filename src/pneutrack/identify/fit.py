@@ -40,16 +40,19 @@ from scipy.sparse import lil_matrix
 from pneutrack._types import Array
 from pneutrack.errors import ParameterError
 from pneutrack.identify.model import (
+    MODELS,
     PARAMS,
     Segments,
     initial_states,
     model_pp,
     replay,
+    rig_gains,
     segment_states,
-    valve_filter,
+    spool_track,
 )
 from pneutrack.measured import MeasuredLog
 from pneutrack.params import RigParams
+from pneutrack.plant import PAPER, make_plant
 
 __all__ = ["FitData", "FitResult", "fit", "base_theta"]
 
@@ -129,7 +132,7 @@ class FitResult:
     Attributes
     ----------
     names : tuple of str
-        :data:`PARAMS`.
+        The fitted ones of :data:`PARAMS` (the model's, ``model``).
     estimate, stderr : ndarray
         Values and standard errors (SI units, offsets in V).
     base : ndarray
@@ -154,6 +157,7 @@ class FitResult:
     seconds: float
     nfev: int
     message: str = field(default="")
+    model: str = field(default="rig")
 
     def value(self, name: str) -> float:
         return float(self.estimate[self.names.index(name)])
@@ -166,6 +170,7 @@ class _Prepared:
     idx: np.ndarray  # the samples compared, segment after segment
     offsets: np.ndarray  # (m + 1,) where each segment's rows start in idx
     X0: Array
+    S0: Array  # (m, 4) spool states at the segment starts (the rig model's)
     out: Array
     nd: int  # drive variables of this experiment (0 with pressures)
 
@@ -174,17 +179,20 @@ class _Prepared:
         return int(self.idx.shape[0])
 
 
-def _prepare(d: FitData, seg_len: int, stride: int, rig: RigParams, valves: bool) -> _Prepared:
+def _prepare(d: FitData, seg_len: int, stride: int, rig: RigParams, kind: int,
+             valves: bool) -> _Prepared:  # fmt: skip
     seg = segment_states(d.x, d.F, d.Ts, seg_len, rig.sensors.lsb("x"), d.P)
-    if valves:
-        d = FitData(d.name, d.Ts, valve_filter(d.u, rig), d.x, d.F, d.P)
+    averaged, spools = spool_track(d.u, rig)
+    if kind == PAPER and valves:  # the rig model integrates its spools itself
+        d = FitData(d.name, d.Ts, averaged, d.x, d.F, d.P)
     idx = np.concatenate(
         [s + np.arange(0, ln, stride) for s, ln in zip(seg.starts, seg.lengths, strict=True)]
     )
     # replay() writes a row at every stride-th sample of a segment: ceil(length / stride).
     offsets = np.concatenate([[0], np.cumsum(-(-seg.lengths // stride))])
     m = seg.m
-    return _Prepared(d, seg, idx, offsets, np.zeros((m, 10)), np.zeros((idx.shape[0], 2)),
+    return _Prepared(d, seg, idx, offsets, np.zeros((m, 10)),
+                     np.ascontiguousarray(spools[seg.starts]), np.zeros((idx.shape[0], 2)),
                      0 if d.P is not None else m)  # fmt: skip
 
 
@@ -192,6 +200,7 @@ def fit(
     rig: RigParams,
     data: Sequence[FitData],
     *,
+    model: str = "rig",
     segment: float = 0.5,
     stride: int = 10,
     max_nfev: int = 60,
@@ -200,20 +209,29 @@ def fit(
 ) -> FitResult:
     """Fit :data:`PARAMS` to every experiment of ``data`` jointly (module docstring).
 
-    ``rig`` is the base file: its geometry, mass, gas, valve dynamics and sensors are taken
-    as known, its values of the fitted parameters are the starting point. ``valves``: pass
-    the commands through the rig file's valve dynamics
-    (:func:`~pneutrack.identify.model.valve_filter`); False models ideal valves (the paper
-    plant's). ``stride``: residuals at every stride-th sample; ``substeps``: RK4 steps per
-    sample of the model (one: the same estimates as two to 0.4 % on the virtual rig, in
-    half the time).
+    ``rig`` is the base file: its geometry, mass, gas, valves and sensors are taken as
+    known, its values of the fitted parameters are the starting point. ``model``: the
+    plant the fit simulates (:data:`~pneutrack.identify.model.MODELS`): ``'rig'``, the rig
+    file's orifice valves with their spools; ``'paper'``, the linear flows of Eqs. (7)-(10)
+    with a leakage growing with the opening (c_p). ``valves`` (paper model): pass the
+    commands through the rig file's valve dynamics
+    (:func:`~pneutrack.identify.model.valve_filter`); False models ideal valves.
+    ``stride``: residuals at every stride-th sample; ``substeps``: RK4 steps per sample of
+    the model (one: the same estimates as two to 0.4 % on the virtual rig, in half the
+    time).
     """
     if not data:
         raise ParameterError("identify: no experiment to fit")
+    if model not in MODELS:
+        raise ParameterError(f"identify: unknown model {model!r}: allowed {', '.join(MODELS)}")
+    kind, left_out = MODELS[model]
+    free = np.array([i for i, n in enumerate(PARAMS) if n not in left_out])
+    nf = free.shape[0]
+    names = tuple(PARAMS[i] for i in free)
     t0 = time.perf_counter()
     Ts = data[0].Ts
     seg_len = max(20, round(segment / Ts))
-    preps = [_prepare(d, seg_len, stride, rig, valves) for d in data]
+    preps = [_prepare(d, seg_len, stride, rig, kind, valves) for d in data]
     s = rig.sensors
     sx = math.sqrt(s.x_noise**2 + s.lsb("x") ** 2 / 12.0)
     sF = math.sqrt(s.F_noise**2 + s.lsb("F") ** 2 / 12.0)
@@ -224,19 +242,30 @@ def fit(
     nres = sum(2 * p.rows for p in preps)
     empty_P = np.zeros((0, 4))
 
-    def residuals(z: Array) -> Array:
-        th = _to_theta(z, base)
-        pp = model_pp(rig, th)
+    def full(y: Array) -> Array:
+        z = np.zeros(_NG)
+        z[free] = y[:nf]
+        return z
+
+    rig_pp = make_plant(rig, "rig").pp if kind != PAPER else None
+
+    def residuals(y: Array) -> Array:
+        th = _to_theta(full(y), base)
+        pp = model_pp(rig, th, model, rig_pp)
         r = np.empty(nres)
         row = 0
-        col = _NG
+        col = nf
         for p in preps:
             seg = p.seg
-            D0 = z[col : col + p.nd] * _D_SCALE if p.nd else np.zeros(seg.m)
+            D0 = y[col : col + p.nd] * _D_SCALE if p.nd else np.zeros(seg.m)
             col += p.nd
             P0 = seg.P0 if seg.P0 is not None else empty_P
             initial_states(pp, seg.x0, seg.v0, seg.F0, D0, P0, p.X0)
-            replay(pp, p.data.u, th[7], th[8], seg.starts, seg.lengths, p.X0, nsub, h,
+            if kind != PAPER:  # the spools where the logged commands put them
+                p.X0[:, 6:10] = p.S0
+                p.X0[:, 6] += th[7]
+                p.X0[:, 8] += th[8]
+            replay(kind, pp, p.data.u, th[7], th[8], seg.starts, seg.lengths, p.X0, nsub, h,
                    stride, p.out)  # fmt: skip
             rx = (p.out[:, 0] - p.data.x[p.idx]) / sx
             rF = (p.out[:, 1] - p.data.F[p.idx]) / sF
@@ -249,27 +278,25 @@ def fit(
         return r
 
     # Initial drives: what holds the measured motion, B v + F_c sgn(v), or 0 at rest.
-    z0 = np.zeros(_NG + nd)
-    col = _NG
+    y0 = np.zeros(nf + nd)
+    col = nf
     for p in preps:
         if p.nd:
             v0 = p.seg.v0
-            z0[col : col + p.nd] = (base[3] * v0 + base[4] * np.sign(v0)) / _D_SCALE
+            y0[col : col + p.nd] = (base[3] * v0 + base[4] * np.sign(v0)) / _D_SCALE
             col += p.nd
-    lo = np.full(_NG + nd, -np.inf)
-    hi = np.full(_NG + nd, np.inf)
-    lo[:7] = [-math.log(3), -math.log(3), -math.log(10), -math.log(5), -math.log(20), -5.0,
-              -math.log(10)]  # fmt: skip
-    hi[:7] = [math.log(3), math.log(3), math.log(10), math.log(5), math.log(20), 3.0,
-              math.log(10)]  # fmt: skip
-    lo[7:9], hi[7:9] = -10.0, 10.0
-    lo[9], hi[9] = 0.0, 20.0  # c_p [1/V]: a leakage that grows with the opening
+    lo_g = np.array([-math.log(3), -math.log(3), -math.log(10), -math.log(5), -math.log(20),
+                     -5.0, -math.log(10), -10.0, -10.0, 0.0])  # fmt: skip
+    hi_g = np.array([math.log(3), math.log(3), math.log(10), math.log(5), math.log(20), 3.0,
+                     math.log(10), 10.0, 10.0, 20.0])  # fmt: skip
+    # (offsets +-1 V; c_p in [0, 20] 1/V: a leakage that grows with the opening)
     dmax = (3.0 * base[5] + 200.0) / _D_SCALE
-    lo[_NG:], hi[_NG:] = -dmax, dmax
-    z0 = np.clip(z0, lo + 1e-9, hi - 1e-9)
-    sp = lil_matrix((nres, _NG + nd), dtype=np.int8)
-    sp[:, :_NG] = 1
-    row, col = 0, _NG
+    lo = np.concatenate([lo_g[free], np.full(nd, -dmax)])
+    hi = np.concatenate([hi_g[free], np.full(nd, dmax)])
+    y0 = np.clip(y0, lo + 1e-9, hi - 1e-9)
+    sp = lil_matrix((nres, nf + nd), dtype=np.int8)
+    sp[:, :nf] = 1
+    row, col = 0, nf
     for p in preps:
         for j in range(p.nd):
             a, b = int(p.offsets[j]), int(p.offsets[j + 1])
@@ -278,28 +305,37 @@ def fit(
         row += 2 * p.rows
         col += p.nd
     res = least_squares(
-        residuals, z0, jac_sparsity=sp.tocsr(), bounds=(lo, hi), method="trf",
+        residuals, y0, jac_sparsity=sp.tocsr(), bounds=(lo, hi), method="trf",
         x_scale=1.0, max_nfev=max_nfev, diff_step=1e-4,
     )  # fmt: skip
-    z = res.x
+    y = res.x
     J = res.jac.toarray() if hasattr(res.jac, "toarray") else np.asarray(res.jac)
-    dof = max(1, nres - z.shape[0])
+    dof = max(1, nres - y.shape[0])
     s2 = 2.0 * res.cost / dof
     JtJ = J.T @ J
     try:
-        cov_z = np.linalg.pinv(JtJ)[:_NG, :_NG] * s2
+        cov_y = np.linalg.pinv(JtJ)[:nf, :nf] * s2
     except np.linalg.LinAlgError:
-        cov_z = np.full((_NG, _NG), np.inf)
-    Jt = _dtheta_dz(z, base)
-    cov = Jt @ cov_z @ Jt.T
+        cov_y = np.full((nf, nf), np.inf)
+    z = full(y)
+    Jt = _dtheta_dz(z, base)[np.ix_(free, free)]
+    cov = Jt @ cov_y @ Jt.T
     se = np.sqrt(np.clip(np.diag(cov), 0.0, np.inf))
-    th = _to_theta(z, base)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
+    th = _to_theta(z, base)
+    if kind != PAPER:  # the k values the fitted valves linearize to (as the rig file means)
+        k_nominal = th[:3].copy()
+        th = rig_gains(rig, th)
+        se[:3] *= th[:3] / k_nominal  # the same relative error
+    th = th[free]
     rel = np.where(np.abs(th) > 0, se / np.maximum(np.abs(th), 1e-300), np.inf)
     ident = rel <= NOT_DETERMINED
-    ident[7:9] = se[7:9] <= 0.05
-    ident[9] = se[9] <= 0.5
+    for i, name in enumerate(names):
+        if name.startswith("u_off"):
+            ident[i] = se[i] <= 0.05
+        elif name == "c_p":
+            ident[i] = se[i] <= 0.5
     rf = res.fun  # the residuals at the solution
     rms: dict[str, dict[str, float]] = {}
     row = 0
@@ -311,5 +347,5 @@ def fit(
             "F": float(np.sqrt(np.mean(rF**2))),
         }
         row += 2 * p.rows
-    return FitResult(PARAMS, th, se, base, ident, corr, rms, time.perf_counter() - t0,
-                     int(res.nfev), str(res.message))  # fmt: skip
+    return FitResult(names, th, se, base[free], ident, corr, rms, time.perf_counter() - t0,
+                     int(res.nfev), str(res.message), model)  # fmt: skip

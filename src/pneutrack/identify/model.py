@@ -36,14 +36,17 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from pneutrack._types import Array
+from pneutrack._types import FIT_MODELS, Array
 from pneutrack.params import RigParams
-from pneutrack.plant import PAPER, make_plant
+from pneutrack.plant import PAPER, RIG, make_plant
 from pneutrack.plant.kernels import force
 from pneutrack.plant.packed import (
     I_A1,
     I_A2,
     I_B,
+    I_CA,
+    I_CB,
+    I_CLEAK,
     I_FC,
     I_FS,
     I_INV_VS,
@@ -60,14 +63,22 @@ from pneutrack.plant.packed import (
 from pneutrack.sampled import STATUS_OK, advance
 
 __all__ = [
+    "MODELS",
     "PARAMS",
     "Segments",
     "initial_states",
     "model_pp",
     "replay",
+    "rig_gains",
     "segment_states",
+    "spool_track",
     "valve_filter",
 ]
+
+#: The fit models: plant kind and the parameters they leave out of :data:`PARAMS`.
+MODELS: dict[str, tuple[int, tuple[str, ...]]] = dict(
+    zip(FIT_MODELS, ((RIG, ("c_p",)), (PAPER, ())), strict=True)
+)
 
 #: The parameters the fit estimates, in the order of its vector.
 PARAMS: tuple[str, ...] = (
@@ -75,10 +86,14 @@ PARAMS: tuple[str, ...] = (
 )  # fmt: skip
 
 
-def valve_filter(u: Array, rig: RigParams) -> Array:
+def spool_track(u: Array, rig: RigParams) -> tuple[Array, Array]:
     """The logged commands as the valves' spools follow them: the rig file's second-order
     valve (``[valve] bandwidth_hz``, ``damping``, catalogue data, not fitted), exact for a
-    command held over each sample, averaged over the sample (what the flow integrates).
+    command held over each sample.
+
+    Returns the sample average of each spool (n, 2) (what the paper model's flows
+    integrate) and the spool states (s_a, ds_a/dt, s_b, ds_b/dt) at each sample (n, 4),
+    where the rig model's segments start. Both start at rest on the first command.
 
     The paper plant has ideal valves; on the virtual rig, leaving the ~2 ms spool lag out
     biased the viscous B by about +20 % and the Coulomb force by about -16 % (measured).
@@ -99,24 +114,77 @@ def valve_filter(u: Array, rig: RigParams) -> Array:
     Ad, Bd = E[:2, :2], E[:2, 2]
     Ca, Cb = E[3, :2] / Ts, E[3, 2] / Ts
     out = np.empty_like(u)
+    states = np.empty((u.shape[0], 4))
     for j in range(u.shape[1]):
         s = np.array([u[0, j], 0.0])  # at rest on the first command
         for k in range(u.shape[0]):
+            states[k, 2 * j : 2 * j + 2] = s
             out[k, j] = Ca @ s + Cb * u[k, j]
             s = Ad @ s + Bd * u[k, j]
-    return np.ascontiguousarray(out)
+    return np.ascontiguousarray(out), states
 
 
-def model_pp(rig: RigParams, theta: Array) -> Array:
-    """Packed parameters of the fit model for the rig file ``rig`` and values ``theta``
-    (in the order of :data:`PARAMS`; the offsets are not in ``pp``)."""
-    pp = make_plant(rig, "paper").pp.copy()
+def valve_filter(u: Array, rig: RigParams) -> Array:
+    """The sample averages of :func:`spool_track`: the commands the paper model sees."""
+    return spool_track(u, rig)[0]
+
+
+def model_pp(
+    rig: RigParams, theta: Array, model: str = "paper", rig_pp: Array | None = None
+) -> Array:
+    """Packed parameters of the fit model ``model`` (:data:`MODELS`) for the rig file
+    ``rig`` and values ``theta`` (in the order of :data:`PARAMS`; the offsets are not in
+    ``pp``, c_p is used by the paper model only).
+
+    ``'rig'``: the rig file's valves (``rig_pp``, its calibrated packed parameters, default
+    ``make_plant(rig, 'rig').pp``) with their conductances C_a, C_b, C_leak scaled by
+    theta's k_qa, k_qb, k_p0 over the rig file's. Scaling, not recalibrating, keeps the
+    residuals smooth in theta (the calibration's fixed point stops at 1e-7); the k values
+    the scaled valves linearize to are :func:`rig_gains`.
+    """
     k_qa, k_qb, k_p0, B, F_c, F_s, v_s = (float(v) for v in theta[:7])
+    if model == "rig":
+        pp = (make_plant(rig, "rig").pp if rig_pp is None else rig_pp).copy()
+        p = rig.paper
+        pp[I_CA] *= k_qa / p.k_qa
+        pp[I_CB] *= k_qb / p.k_qb
+        pp[I_CLEAK] *= k_p0 / p.k_p0
+    else:
+        pp = make_plant(rig, "paper").pp.copy()
+        pp[I_STRIBECK] = 1.0
+        pp[I_KP_U] = float(theta[9])
     pp[I_KQA], pp[I_KQB], pp[I_KP0], pp[I_B] = k_qa, k_qb, k_p0, B
     pp[I_FC], pp[I_FS], pp[I_VS], pp[I_INV_VS] = F_c, F_s, v_s, 1.0 / v_s
-    pp[I_STRIBECK] = 1.0
-    pp[I_KP_U] = float(theta[9])
     return pp
+
+
+def rig_gains(rig: RigParams, theta: Array, passes: int = 10) -> Array:
+    """theta with k_qa, k_qb, k_p0 replaced by what the rig model's valves of
+    :func:`model_pp` linearize to at their own operating point: the rig-file values whose
+    calibration (:func:`pneutrack.plant.calibration.calibrated_rig`) gives the same
+    conductances. A fixed point ``k <- k C_target / C(k)``; the equilibrium moves little
+    with the conductances, so it converges in a few passes (to the calibration's 1e-7).
+
+    Raises
+    ------
+    ParameterError
+        No equilibrium holds (x0, F0) with these valves.
+    """
+    base = make_plant(rig, "rig").pp
+    p = rig.paper
+    target = np.array([base[I_CA] * theta[0] / p.k_qa, base[I_CB] * theta[1] / p.k_qb,
+                       base[I_CLEAK] * theta[2] / p.k_p0])  # fmt: skip
+    k = np.array(theta[:3], dtype=float)
+    for _ in range(passes):
+        cand = rig.with_overrides(paper={"k_qa": k[0], "k_qb": k[1], "k_p0": k[2]})
+        pp = make_plant(cand, "rig").pp
+        f = target / np.array([pp[I_CA], pp[I_CB], pp[I_CLEAK]])
+        k = k * f
+        if np.all(np.abs(f - 1.0) < 1e-7):
+            break
+    out = np.array(theta, dtype=float)
+    out[:3] = k
+    return out
 
 
 @dataclass(frozen=True)
@@ -203,6 +271,7 @@ def initial_states(
 
 @njit(cache=True)
 def replay(
+    kind: int,
     pp: Array,
     u: Array,
     off_a: float,
@@ -215,10 +284,11 @@ def replay(
     stride: int,
     out: Array,
 ) -> int:  # pragma: no cover - compiled
-    """Run every segment from its initial state X0[j] with the logged commands ``u`` (n, 2)
-    plus the null offsets; write the model's (x, F) at every ``stride``-th sample of each
-    segment into consecutive rows of ``out``. A segment whose integration fails (a
-    pressure outside (0, 100 bar)) has NaN from there on. Returns the rows written."""
+    """Run every segment of plant ``kind`` (``PAPER`` or ``RIG``) from its initial state
+    X0[j] with the logged commands ``u`` (n, 2) plus the null offsets; write the model's
+    (x, F) at every ``stride``-th sample of each segment into consecutive rows of ``out``.
+    A segment whose integration fails (a pressure outside (0, 100 bar)) has NaN from there
+    on. Returns the rows written."""
     work = np.zeros((6, NX))
     ua = np.zeros(2)
     X = np.zeros(NX)
@@ -240,6 +310,6 @@ def replay(
             if ok:
                 ua[0] = u[k0 + i, 0] + off_a
                 ua[1] = u[k0 + i, 1] + off_b
-                mode, status = advance(PAPER, pp, X, mode, ua, h, nsub, work)
+                mode, status = advance(kind, pp, X, mode, ua, h, nsub, work)
                 ok = status == STATUS_OK
     return row

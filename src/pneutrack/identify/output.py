@@ -86,6 +86,7 @@ def rig_toml_text(base: RigParams, r: FitResult, sources: list[str]) -> str:
             lines[n] = f"{value}  # {note}"
     head = [
         "# Identified by pneutrack identify from: " + ", ".join(sources),
+        f"# Fit model: {r.model!r} (docs/identify.md).",
         "# Each fitted value is commented with its standard error (fit.json has the",
         "# correlations); the other values are the base file's.",
         "",
@@ -99,6 +100,7 @@ def fit_json(r: FitResult, sources: list[str]) -> dict[str, object]:
     corr = np.where(np.isfinite(r.correlation), r.correlation, np.nan)
     return {
         "sources": sources,
+        "model": r.model,
         "parameters": {
             name: {
                 "estimate": float(r.estimate[i]),
