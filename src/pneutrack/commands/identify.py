@@ -26,8 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_rig(p)
     p.add_argument(
         "--out", type=non_empty_path, metavar="DIR",
-        help="directory to write rig.toml and fit.json into (new or empty; --force replaces "
-        "an earlier identification there)",
+        help="directory to write rig.toml, fit.json, report.html and the figures into (new "
+        "or empty; --force replaces an earlier identification there)",
     )  # fmt: skip
     p.add_argument("--force", action="store_true", help="replace rig.toml/fit.json in --out")
     p.add_argument(
@@ -67,11 +67,15 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         raise ParameterError("identify: --out DIR is required to write the identified rig")
     out = Path(args.out)
-    own = ("rig.toml", "fit.json")
+    own = ("rig.toml", "fit.json", "report.html", "correlation.png")
+
+    def ours(name: str) -> bool:
+        return name in own or (name.startswith("fit-") and name.endswith(".png"))
+
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {str(out)!r} is a file: give a directory")
     if out.is_dir():
-        others = sorted(p.name for p in out.iterdir() if p.name not in own)
+        others = sorted(p.name for p in out.iterdir() if not ours(p.name))
         if others:
             raise ParameterError(
                 f"--out {str(out)!r} holds other files ({', '.join(others[:3])}): give a new "
@@ -85,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     from pneutrack.commands._common import load_rig_args
     from pneutrack.identify.fit import FitData, fit
-    from pneutrack.identify.output import fit_json, rig_toml_text, table
+    from pneutrack.identify.output import WHICH_EXPERIMENT, fit_json, rig_toml_text, table
     from pneutrack.measured import parse_columns, read_measured
     from pneutrack.results import atomic_write_text, write_json
 
@@ -102,13 +106,21 @@ def run(args: argparse.Namespace) -> int:
         data.append(FitData.from_measured(Path(path).name, log, rig.timing.Ts))
     result = fit(rig, data, model=args.model, segment=args.segment)
     sources = [str(p) for p in args.logs]
+    from pneutrack.report.identification import identify_html, write_figures
+
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "rig.toml", rig_toml_text(rig, result, sources))
+    for old in out.iterdir():  # an earlier identification's figures (--force)
+        if ours(old.name) and old.suffix == ".png":
+            old.unlink()
+    figures = write_figures(out, result)
     write_json(out / "fit.json", fit_json(result, sources))
+    atomic_write_text(out / "report.html",
+                      identify_html(result, sources, WHICH_EXPERIMENT, figures))  # fmt: skip
+    atomic_write_text(out / "rig.toml", rig_toml_text(rig, result, sources))  # the last
     print(table(result))
     print(
         f"identified in {result.seconds:.1f} s ({result.nfev} evaluations) -> "
-        f"{out / 'rig.toml'}, {out / 'fit.json'}",
+        f"{out / 'rig.toml'}, {out / 'fit.json'}, {out / 'report.html'}",
         file=sys.stderr,
     )
     return 0

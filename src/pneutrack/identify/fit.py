@@ -32,6 +32,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -54,7 +55,7 @@ from pneutrack.measured import MeasuredLog
 from pneutrack.params import RigParams
 from pneutrack.plant import PAPER, make_plant
 
-__all__ = ["FitData", "FitResult", "fit", "base_theta"]
+__all__ = ["FitData", "FitResult", "FitTrace", "fit", "base_theta"]
 
 _NG = len(PARAMS)
 _D_SCALE = 100.0  # [N] per unit of a drive variable
@@ -126,6 +127,30 @@ def _dtheta_dz(z: Array, base: Array) -> Array:
 
 
 @dataclass(frozen=True)
+class FitTrace:
+    """One experiment measured and re-simulated with the estimates, at the compared samples.
+
+    Attributes
+    ----------
+    t : ndarray
+        Sample times [s] from the log's start.
+    x, F : ndarray
+        Measured position [m] and force [N].
+    x_model, F_model : ndarray
+        The model's, each segment started from the measurements (NaN where it failed).
+    segment_t : ndarray
+        Start time of each segment [s].
+    """
+
+    t: Array
+    x: Array
+    F: Array
+    x_model: Array
+    F_model: Array
+    segment_t: Array
+
+
+@dataclass(frozen=True)
 class FitResult:
     """What :func:`fit` found.
 
@@ -145,6 +170,14 @@ class FitResult:
         Per experiment, RMS residual of x [m] and F [N].
     seconds : float
         Wall time of the fit.
+    nfev : int
+        Residual evaluations of the optimizer, both starts.
+    message : str
+        The optimizer's stopping reason.
+    model : str
+        The fit model (:data:`~pneutrack.identify.model.MODELS`).
+    traces : dict
+        Per experiment, its :class:`FitTrace` at the solution.
     """
 
     names: tuple[str, ...]
@@ -158,6 +191,7 @@ class FitResult:
     nfev: int
     message: str = field(default="")
     model: str = field(default="rig")
+    traces: dict[str, FitTrace] = field(default_factory=dict)
 
     def value(self, name: str) -> float:
         return float(self.estimate[self.names.index(name)])
@@ -204,6 +238,7 @@ def fit(
     segment: float = 0.5,
     stride: int = 10,
     max_nfev: int = 60,
+    ftol: float = 1e-6,
     valves: bool = True,
     substeps: int = 1,
 ) -> FitResult:
@@ -216,6 +251,9 @@ def fit(
     with a leakage growing with the opening (c_p). ``valves`` (paper model): pass the
     commands through the rig file's valve dynamics
     (:func:`~pneutrack.identify.model.valve_filter`); False models ideal valves.
+    ``ftol``: stop when an iteration lowers the cost by less than this fraction (1e-6:
+    on the virtual rig the default 1e-8 spent 50 more iterations zigzagging by 3e-8 of the
+    cost each, without changing an estimate by more than 0.1 %).
     ``stride``: residuals at every stride-th sample; ``substeps``: RK4 steps per sample of
     the model (one: the same estimates as two to 0.4 % on the virtual rig, in half the
     time).
@@ -304,10 +342,29 @@ def fit(
             sp[row + p.rows + a : row + p.rows + b, col + j] = 1
         row += 2 * p.rows
         col += p.nd
-    res = least_squares(
-        residuals, y0, jac_sparsity=sp.tocsr(), bounds=(lo, hi), method="trf",
-        x_scale=1.0, max_nfev=max_nfev, diff_step=1e-4,
-    )  # fmt: skip
+
+    def solve(start: Array) -> Any:
+        return least_squares(
+            residuals, start, jac_sparsity=sp.tocsr(), bounds=(lo, hi), method="trf",
+            x_scale=1.0, max_nfev=max_nfev, diff_step=1e-4, ftol=ftol,
+        )  # fmt: skip
+
+    res = solve(y0)
+    # A second start from the solution with a small breakaway excess F_s - F_c: a piston
+    # that sticks too readily in the model is a local minimum the optimizer does not leave
+    # (measured: a rig with F_c 9.7 N, F_s 13.9 N fitted from Table 1's 30 / 50 N stopped
+    # at F_s 20.7 N, x residual 0.15-0.5 mm against 0.04 mm at the truth). The lower cost
+    # wins.
+    i_fs = int(np.flatnonzero(free == 5)[0])
+    th1 = _to_theta(full(res.x), base)
+    dF1 = 1.0 + 0.1 * (th1[5] - th1[4])
+    y1 = res.x.copy()
+    y1[i_fs] = math.log((1.0 + dF1) / (1.0 + base[5] - base[4]))
+    y1 = np.clip(y1, lo + 1e-9, hi - 1e-9)
+    res1 = solve(y1)
+    nfev_total = int(res.nfev) + int(res1.nfev)
+    if res1.cost < res.cost:
+        res = res1
     y = res.x
     J = res.jac.toarray() if hasattr(res.jac, "toarray") else np.asarray(res.jac)
     dof = max(1, nres - y.shape[0])
@@ -336,10 +393,14 @@ def fit(
             ident[i] = se[i] <= 0.05
         elif name == "c_p":
             ident[i] = se[i] <= 0.5
-    rf = res.fun  # the residuals at the solution
+    rf = residuals(y)  # the residuals at the solution; leaves its model outputs in p.out
     rms: dict[str, dict[str, float]] = {}
+    traces: dict[str, FitTrace] = {}
     row = 0
     for p in preps:
+        d = p.data
+        traces[d.name] = FitTrace(p.idx * Ts, d.x[p.idx], d.F[p.idx], p.out[:, 0].copy(),
+                                  p.out[:, 1].copy(), p.seg.starts * Ts)  # fmt: skip
         rx = rf[row : row + p.rows] * sx
         rF = rf[row + p.rows : row + 2 * p.rows] * sF
         rms[p.data.name] = {
@@ -348,4 +409,4 @@ def fit(
         }
         row += 2 * p.rows
     return FitResult(names, th, se, base[free], ident, corr, rms, time.perf_counter() - t0,
-                     int(res.nfev), str(res.message), model)  # fmt: skip
+                     nfev_total, str(res.message), model, traces)  # fmt: skip

@@ -34,6 +34,8 @@ if TYPE_CHECKING:
 
 __all__ = [
     "COLORS",
+    "new_figure",
+    "style_axes",
     "LABELS",
     "run_figure",
     "overlay_figure",
@@ -65,7 +67,7 @@ _DPI = 100
 _OFF_DIAGONAL_FLOOR = 1e-12
 
 
-def _figure(width: float, height: float, top: float = 0.9, bottom: float = 0.08) -> Figure:
+def new_figure(width: float, height: float, top: float = 0.9, bottom: float = 0.08) -> Figure:
     """A figure with fixed margins (a layout engine would double the rendering time)."""
     from matplotlib.figure import Figure
 
@@ -74,7 +76,7 @@ def _figure(width: float, height: float, top: float = 0.9, bottom: float = 0.08)
     return fig
 
 
-def _style(ax: Axes, ylabel: str, title: str | None = None, xlabel: str | None = None) -> None:
+def style_axes(ax: Axes, ylabel: str, title: str | None = None, xlabel: str | None = None) -> None:
     ax.grid(True, color="#dddddd", linewidth=0.6)
     ax.set_axisbelow(True)
     ax.set_ylabel(ylabel)
@@ -108,28 +110,28 @@ def run_figure(
     """
     t = result.t
     e_f, e_x = result.errors()
-    fig = _figure(10.0, 6.2)
+    fig = new_figure(10.0, 6.2)
     axs = fig.subplots(2, 2, sharex=True)
     c = _color(controller)
     ax = axs[0, 0]
     ax.plot(t, result["F_ref"], color=REF_COLOR, lw=1.2, label="F_ref")
     ls, els = RESPONSE_LS.get(controller, "--"), ERROR_LS.get(controller, "-")
     ax.plot(t, result["F"], color=c, lw=1.4, ls=ls, label="F")
-    _style(ax, "force F [N]", "force")
+    style_axes(ax, "force F [N]", "force")
     ax.legend(loc="best", fontsize=8, frameon=False)
     ax = axs[0, 1]
     ax.plot(t, 1e3 * result["x_ref"], color=REF_COLOR, lw=1.2, label="x_ref")
     ax.plot(t, 1e3 * result["x"], color=c, lw=1.4, ls=ls, label="x")
-    _style(ax, "position x [mm]", "position")
+    style_axes(ax, "position x [mm]", "position")
     ax.legend(loc="best", fontsize=8, frameon=False)
     ax = axs[1, 0]
     _shade(ax, steady)
     ax.plot(t, e_f, color=c, lw=1.0, ls=els)
-    _style(ax, "e_f = F_ref - F [N]", "force error", "time t [s]")
+    style_axes(ax, "e_f = F_ref - F [N]", "force error", "time t [s]")
     ax = axs[1, 1]
     _shade(ax, steady)
     ax.plot(t, 1e3 * e_x, color=c, lw=1.0, ls=els)
-    _style(ax, "e_x = x_ref - x [mm]", "position error", "time t [s]")
+    style_axes(ax, "e_x = x_ref - x [mm]", "position error", "time t [s]")
     fig.suptitle(f"{title} — {LABELS.get(controller, controller)}", fontsize=11)
     return fig
 
@@ -151,7 +153,7 @@ def overlay_figure(
     base = 3.0 * rows + 0.6
     height = base + 0.25 * (lines - 1)  # inches: a second legend line adds a quarter inch
     top = 1 - ((0.09 if steady else 0.13) * base + 0.25 * (lines - 1)) / height
-    fig = _figure(10.0, height, top=top, bottom=0.06 if steady else 0.08)
+    fig = new_figure(10.0, height, top=top, bottom=0.06 if steady else 0.08)
     axs = fig.subplots(rows, 2, squeeze=False)
     first = next(iter(results.values()))
     t0 = first.t
@@ -173,13 +175,13 @@ def overlay_figure(
             axs[2, 1].plot(tt, np.where(m, 1e3 * e_x, np.nan), color=c, lw=0.9, ls=els)
     for j in range(2):
         _shade(axs[1, j], steady)
-    _style(axs[0, 0], "force F [N]", "force: reference solid, responses dashed")
-    _style(axs[0, 1], "position x [mm]", "position: reference solid, responses dashed")
-    _style(axs[1, 0], "e_f [N]", "force error")
-    _style(axs[1, 1], "e_x [mm]", "position error")
+    style_axes(axs[0, 0], "force F [N]", "force: reference solid, responses dashed")
+    style_axes(axs[0, 1], "position x [mm]", "position: reference solid, responses dashed")
+    style_axes(axs[1, 0], "e_f [N]", "force error")
+    style_axes(axs[1, 1], "e_x [mm]", "position error")
     if steady:
-        _style(axs[2, 0], "e_f [N]", "force error, steady-state windows", "time t [s]")
-        _style(axs[2, 1], "e_x [mm]", "position error, steady-state windows", "time t [s]")
+        style_axes(axs[2, 0], "e_f [N]", "force error, steady-state windows", "time t [s]")
+        style_axes(axs[2, 1], "e_x [mm]", "position error, steady-state windows", "time t [s]")
     else:
         axs[1, 0].set_xlabel("time t [s]")
         axs[1, 1].set_xlabel("time t [s]")
@@ -196,7 +198,7 @@ def _mag_plot(ax: Axes, w: np.ndarray, h: np.ndarray, **kw: Any) -> None:
 
 def controller_figure(responses: Sequence[FrequencyResponse]) -> Figure:
     """|u/y| of each controller's feedback part (the four entries of -C_y(jw))."""
-    fig = _figure(10.0, 6.4)
+    fig = new_figure(10.0, 6.4)
     axs = fig.subplots(2, 2, sharex=True)
     units = (("V/N", "V/m"), ("V/N", "V/m"))
     outs, ins = ("u_a", "u_b"), ("F", "x")
@@ -210,7 +212,9 @@ def controller_figure(responses: Sequence[FrequencyResponse]) -> Figure:
                 )  # fmt: skip
     for i in range(2):
         for j in range(2):
-            _style(axs[i, j], f"|{outs[i]} / {ins[j]}| [{units[i][j]}]", f"{outs[i]} from {ins[j]}")
+            style_axes(
+                axs[i, j], f"|{outs[i]} / {ins[j]}| [{units[i][j]}]", f"{outs[i]} from {ins[j]}"
+            )
             if i == 1:
                 axs[i, j].set_xlabel("angular frequency ω [rad/s]")
     axs[0, 0].legend(loc="best", fontsize=8, frameon=False)
@@ -225,7 +229,7 @@ def robustness_figure(responses: Sequence[LoopResponse]) -> Figure:
     """Bode magnitude and phase of each channel's loop (broken at u_i, the other closed) and
     the singular values of S_in and T_in, for each controller and plant (H(s) solid, the
     virtual rig's linearization dotted)."""
-    fig = _figure(10.0, 7.2, top=0.91)
+    fig = new_figure(10.0, 7.2, top=0.91)
     axs = fig.subplots(2, 2, sharex=True)
     for lr in responses:
         ls, pl = _PLANT_STYLE.get(lr.plant, ("--", lr.plant))
@@ -244,10 +248,10 @@ def robustness_figure(responses: Sequence[LoopResponse]) -> Figure:
     for ax in (axs[0, 0], axs[0, 1], axs[1, 1]):
         ax.axhline(1.0, color=REF_COLOR, lw=0.6)
     axs[1, 0].axhline(-180.0, color=REF_COLOR, lw=0.6)
-    _style(axs[0, 0], "|l_i|", "loop gain of each channel (thick u_a, thin u_b)")
-    _style(axs[1, 0], "phase of l_i [deg]", xlabel="angular frequency ω [rad/s]")
-    _style(axs[0, 1], "σ(S_in)", "sensitivity at the plant input: largest (thick), smallest")
-    _style(axs[1, 1], "σ(T_in)", "complementary sensitivity", "angular frequency ω [rad/s]")
+    style_axes(axs[0, 0], "|l_i|", "loop gain of each channel (thick u_a, thin u_b)")
+    style_axes(axs[1, 0], "phase of l_i [deg]", xlabel="angular frequency ω [rad/s]")
+    style_axes(axs[0, 1], "σ(S_in)", "sensitivity at the plant input: largest (thick), smallest")
+    style_axes(axs[1, 1], "σ(T_in)", "complementary sensitivity", "angular frequency ω [rad/s]")
     axs[0, 0].set_ylim(bottom=1e-4)
     axs[1, 1].set_ylim(bottom=1e-4)
     axs[0, 0].legend(loc="lower left", fontsize=7, frameon=False)
@@ -273,7 +277,7 @@ def decoupling_figure(
         Diagonals of the reference model (Eq. 31) and the internal model (Eq. 28) at the
         same frequencies, drawn as thin black lines.
     """
-    fig = _figure(10.0, 6.6)
+    fig = new_figure(10.0, 6.6)
     axs = fig.subplots(2, 2, sharex=True)
     w = responses[0].omega
     scale = ((1.0, 1e-3), (1e3, 1.0))  # to |F/F_ref|, |F/x_ref| N/mm; |x/F_ref| mm/N, |x/x_ref|
@@ -304,7 +308,7 @@ def decoupling_figure(
         axs[i, i].set_ylim(1e-4, 5.0)
     for i in range(2):
         for j in range(2):
-            _style(axs[i, j], titles[i][j], names[i][j])
+            style_axes(axs[i, j], titles[i][j], names[i][j])
             if i == 1:
                 axs[i, j].set_xlabel("angular frequency ω [rad/s]")
     for i, j in ((0, 1), (1, 0)):

@@ -23,7 +23,7 @@ from pathlib import Path
 from pneutrack._types import JSON
 from pneutrack.errors import ParameterError
 from pneutrack.metrics import ChannelStats, RunMetrics
-from pneutrack.report.html import _CSP, _CSS, _SCRIPT, _e, _img, _table
+from pneutrack.report.html import _e, _img, document, table
 from pneutrack.report.markdown import format_text_table
 from pneutrack.report.run_dir import (
     RUN_KEYS,
@@ -298,7 +298,7 @@ def _interlocks_html(s: RunReport) -> list[str]:
         parts.append('<p class="muted">The manifest holds no interlock record.</p>')
     if ilk is not None:
         if ilk.config:
-            parts.append(_table(("limit", "value"), [[k, str(v)] for k, v in ilk.config.items()]))
+            parts.append(table(("limit", "value"), [[k, str(v)] for k, v in ilk.config.items()]))
         if ilk.ref_limited_samples is not None:
             parts.append(
                 f'<p class="muted">Samples changed by the reference rate limiter: '
@@ -341,22 +341,16 @@ def render_run_html(s: RunReport) -> str:
     if b is not None and b.true_outputs not in (None, "plant"):
         truth = f" This back-end has no true outputs: {_e(b.true_outputs)}."
     parts = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        '<meta name="viewport" content="width=device-width, initial-scale=1">',
-        f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">',
-        f"<title>pneutrack: {_e(title)}</title>",
-        f"<style>{_CSS}</style></head><body>",
         f"<h1>{_e(title)}</h1>",
         f'<p class="muted">{desc}{what}. Errors e = reference − true '
         f"output, in mm and N; steady statistics over the scenario's steady-state windows "
         f"(shaded in the figure); settling within a 2 % band of the step height.{truth}</p>",
         _ending_box(s),
         '<h2 id="metrics">Metrics</h2>',
-        _table(METRIC_HEADER, metric_rows(m)),
+        table(METRIC_HEADER, metric_rows(m)),
     ]
     if m.steps:
-        parts += ["<h3>Steps</h3>", _table(STEP_HEADER, step_rows(m))]
+        parts += ["<h3>Steps</h3>", table(STEP_HEADER, step_rows(m))]
     win = _windows(s.steady_kept) if s.steady_kept else "none"
     parts.append(
         f'<p class="muted">{_e(_saturation(m, s.u_max))}. Steady windows: {_e(win)}.'
@@ -386,7 +380,7 @@ def render_run_html(s: RunReport) -> str:
         Ts = tm.Ts if tm.Ts is not None else s.Ts
         parts += [
             f'<h2 id="timing">Timing{_e(src)}</h2>',
-            _table(TIMING_HEADER, timing_rows(tm)),
+            table(TIMING_HEADER, timing_rows(tm)),
             f"<p>Overruns: {_e(_q(tm.overruns))}; missed deadlines: "
             f"{_e(_q(tm.missed_deadlines))}; over {_e(_q(tm.samples))} samples "
             f"of Ts = {1e3 * Ts:g} ms.</p>",
@@ -406,10 +400,8 @@ def render_run_html(s: RunReport) -> str:
         '<h2 id="provenance">Provenance</h2>',
         f"<ul>{prov}</ul>",
         '<p class="muted">Rebuild with <code>pneutrack report DIR</code>.</p>',
-        f"<script>{_SCRIPT}</script>",
-        "</body></html>",
     ]
-    return "\n".join(parts) + "\n"
+    return document(f"pneutrack: {title}", parts)
 
 
 def _prov(v: JSON) -> str:
