@@ -77,7 +77,7 @@ def test_the_fit_recovers_its_own_model_class_from_far_away(
         friction={"F_s": 25.0, "v_s": 0.02},
     )  # fmt: skip
     r = fit(base, model_class_logs, model="paper", valves=False, max_nfev=60)
-    assert r.names == PARAMS
+    assert r.names == PARAMS[:10]  # no pressures logged: V0 and kappa are not fitted
     for i, name in enumerate(PARAMS[:7]):
         assert r.estimate[i] == pytest.approx(true[i], rel=0.03), name
         assert r.identified[i], name
@@ -106,14 +106,14 @@ def test_the_valve_filter_is_the_exact_sample_average_of_the_rig_files_valve() -
 def _result(identified: list[bool]) -> object:
     from pneutrack.identify.fit import FitResult
 
-    est = base_theta(RIG) * 1.1
+    n = len(identified)
+    est = base_theta(RIG)[:n] * 1.1
     est[7:9] = (0.03, -0.02)
     est[9] = 1.5
     se = np.abs(est) * 0.01
     se[2] = abs(est[2]) * 0.8  # k_p0 not determined
-    n = len(PARAMS)
     return FitResult(
-        PARAMS, est, se, base_theta(RIG), np.array(identified), np.eye(n),
+        PARAMS[:n], est, se, base_theta(RIG)[:n], np.array(identified), np.eye(n),
         {"ident-hold": {"x": 1e-4, "F": 2.0}}, 1.0, 10,
     )  # fmt: skip
 
@@ -142,3 +142,16 @@ def test_the_identified_rig_file_keeps_what_the_data_do_not_determine(tmp_path: 
     back = load_rig(tmp_path / "rig.toml")  # the design reads it as it is
     assert back.paper.k_qa == pytest.approx(rig.paper.k_qa, rel=1e-12)
     assert back.friction.v_s == pytest.approx(rig.friction.v_s, rel=1e-12)
+
+
+def test_the_pressure_noise_is_estimated_from_the_logged_pressures() -> None:
+    """White noise of 300 Pa on fast pressure swings (a 5 Hz, 0.5 bar sine at 1 kHz) reads
+    as 300 Pa; noise-free pressures get the floor."""
+    from pneutrack.identify.fit import _P_FLOOR, _pressure_noise
+
+    t = np.arange(20_000) * TS
+    clean = 3.5e5 + 0.5e5 * np.sin(2 * np.pi * 5.0 * t)[:, None] * np.ones((1, 4))
+    noisy = clean + np.random.default_rng(0).normal(0.0, 300.0, clean.shape)
+    assert _pressure_noise(noisy) == pytest.approx(300.0, rel=0.05)
+    assert _pressure_noise(clean) == _P_FLOOR
+    assert _pressure_noise(None) == 0.0

@@ -47,8 +47,8 @@ def test_identify_the_virtual_rig_from_the_plans_logs(
     plan_logs: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """From a base file 25-100 % off, the default virtual rig's values come back: flow gains
-    within 10 %, B 15 %, F_c 20 %, F_s 25 %, k_p0 30 % (measured: +4.9/+7.8, -0.5, +3.4,
-    +0.3, -2.5 %), and the design reads the identified file."""
+    within 5 %, B 15 %, F_c 20 %, F_s 25 %, k_p0 30 % (measured: +0.0/+0.1, -0.5, +0.4,
+    +0.1, -0.8 %), and the design reads the identified file."""
     base = tmp_path / "base.toml"
     base.write_text(
         "[paper]\nk_qa = 0.002535\nk_qb = 0.00108\nk_p0 = 6.18e-9\nB = 150.0\nF_c = 15.0\n"
@@ -61,8 +61,8 @@ def test_identify_the_virtual_rig_from_the_plans_logs(
     assert "k_qa" in table and "residual RMS ident-ramps" in table
     rig = load_rig(out / "rig.toml")
     p, f = rig.paper, rig.friction
-    assert p.k_qa == pytest.approx(RIG.paper.k_qa, rel=0.10)
-    assert p.k_qb == pytest.approx(RIG.paper.k_qb, rel=0.10)
+    assert p.k_qa == pytest.approx(RIG.paper.k_qa, rel=0.05)
+    assert p.k_qb == pytest.approx(RIG.paper.k_qb, rel=0.05)
     assert p.B == pytest.approx(RIG.paper.B, rel=0.15)
     assert p.F_c == pytest.approx(RIG.paper.F_c, rel=0.20)
     assert f.F_s == pytest.approx(RIG.friction.F_s, rel=0.25)
@@ -70,6 +70,12 @@ def test_identify_the_virtual_rig_from_the_plans_logs(
     fj = json.loads((out / "fit.json").read_text())
     assert all(fj["parameters"][k]["identified"] for k in ("k_qa", "k_qb", "B", "F_c"))
     assert set(fj["residual_rms"]) == {s for s, _ in IDENT_PLAN}
+    assert fj["model"] == "rig"
+    # The page: self-contained, one figure per experiment and the correlation matrix.
+    page = (out / "report.html").read_text()
+    assert page.count('src="data:image/png;base64,') == len(IDENT_PLAN) + 1
+    assert "http://" not in page and "https://" not in page
+    assert all((out / f"fit-{s}.png").stat().st_size > 10_000 for s, _ in IDENT_PLAN)
     assert main(["design", "--rig", str(out / "rig.toml")]) == 0
     # The proposed controller designed from the identified file, run on the true rig,
     # holds fig8a and fig10a as the one designed from the true values does (within 20 %).

@@ -86,14 +86,20 @@ def test_rigs_drawn_at_random_are_identified_within_the_acceptance_bounds(
 
 
 @pytest.mark.integration
-def test_logged_pressures_start_the_segments_and_k_p0_comes_within_10_percent() -> None:
-    """With the four chamber pressures logged (0.2 kPa of noise), the segments start from
-    them and need no drive nuisance; on a rig with 2.5 times Table 1's leakage, k_p0 comes
-    within 10 %."""
-    true = BASE.with_overrides(paper={"k_p0": BASE.paper.k_p0 * 2.5, "F_c": 20.0},
-                               friction={"F_s": 30.0})  # fmt: skip
-    logs = _plan_logs(true, 7, pressures=True)
-    r = fit(BASE, logs)
+def test_logged_pressures_determine_the_volumes_and_the_polytropic_exponent() -> None:
+    """With the four chamber pressures logged (0.2 kPa of noise), a rig whose V0 and kappa
+    differ from the base file's (x1.2, 1.3 against 1.4), with 2.5 times Table 1's leakage:
+    V0 and kappa within 5 %, k_p0 within 10 % (measured: all within 0.5 %). The same logs
+    without the pressures leave V0 and kappa at the base file's values, and the other
+    parameters absorb them (measured: k_qb -5.8 %, F_s +30 %)."""
+    p = BASE.paper
+    true = BASE.with_overrides(paper={"k_p0": p.k_p0 * 2.5, "F_c": 20.0, "V0": p.V0 * 1.2,
+                                      "kappa": 1.3}, friction={"F_s": 30.0})  # fmt: skip
+    r = fit(BASE, _plan_logs(true, 7, pressures=True))
+    assert r.value("V0") == pytest.approx(true.paper.V0, rel=0.05)
+    assert r.value("kappa") == pytest.approx(1.3, rel=0.05)
     assert r.value("k_p0") == pytest.approx(true.paper.k_p0, rel=0.10)
     assert r.value("k_qa") == pytest.approx(true.paper.k_qa, rel=0.05)
     assert r.value("k_qb") == pytest.approx(true.paper.k_qb, rel=0.05)
+    assert all(r.identified[r.names.index(k)] for k in ("V0", "kappa", "k_p0"))
+    assert all("P" in v and v["P"] < 400.0 for v in r.rms.values())  # the noise, 0.2 kPa

@@ -43,6 +43,7 @@ from pneutrack.errors import ParameterError
 from pneutrack.identify.model import (
     MODELS,
     PARAMS,
+    PRESSURE_PARAMS,
     Segments,
     initial_states,
     model_pp,
@@ -58,6 +59,8 @@ from pneutrack.plant import PAPER, make_plant
 __all__ = ["FitData", "FitResult", "FitTrace", "fit", "base_theta"]
 
 _NG = len(PARAMS)
+_LOG_SCALED = (0, 1, 2, 3, 4, 6, 10, 11)  # positive parameters: logarithms of value / base
+_P_FLOOR = 50.0  # [Pa] the least pressure noise assumed (a good 10 bar transducer's 0.01 %)
 _D_SCALE = 100.0  # [N] per unit of a drive variable
 _OFF_SCALE = 0.1  # [V] per unit of an offset variable
 NOT_DETERMINED = 0.5  # relative standard error beyond which a parameter is not identified
@@ -98,12 +101,13 @@ class FitData:
 def base_theta(rig: RigParams) -> Array:
     """The base file's values in the order of :data:`PARAMS` (offsets 0)."""
     p, f = rig.paper, rig.friction
-    return np.array([p.k_qa, p.k_qb, p.k_p0, p.B, p.F_c, max(f.F_s, p.F_c), f.v_s, 0.0, 0.0, 0.0])
+    return np.array([p.k_qa, p.k_qb, p.k_p0, p.B, p.F_c, max(f.F_s, p.F_c), f.v_s, 0.0, 0.0, 0.0,
+                     p.V0, p.kappa])  # fmt: skip
 
 
 def _to_theta(z: Array, base: Array) -> Array:
     th = np.empty(_NG)
-    for i in (0, 1, 2, 3, 4, 6):
+    for i in _LOG_SCALED:
         th[i] = base[i] * math.exp(z[i])
     dF0 = base[5] - base[4]
     th[5] = th[4] + (1.0 + dF0) * math.exp(z[5]) - 1.0
@@ -117,7 +121,7 @@ def _dtheta_dz(z: Array, base: Array) -> Array:
     """Jacobian of :func:`_to_theta` (for the delta method)."""
     th = _to_theta(z, base)
     Jt = np.zeros((_NG, _NG))
-    for i in (0, 1, 2, 3, 4, 6):
+    for i in _LOG_SCALED:
         Jt[i, i] = th[i]
     Jt[5, 4] = th[4]
     Jt[5, 5] = th[5] - th[4] + 1.0
@@ -140,6 +144,8 @@ class FitTrace:
         The model's, each segment started from the measurements (NaN where it failed).
     segment_t : ndarray
         Start time of each segment [s].
+    P, P_model : ndarray (n, 4) or None
+        Measured and modelled chamber pressures [Pa], when the log has them.
     """
 
     t: Array
@@ -148,6 +154,8 @@ class FitTrace:
     x_model: Array
     F_model: Array
     segment_t: Array
+    P: Array | None = None
+    P_model: Array | None = None
 
 
 @dataclass(frozen=True)
@@ -207,10 +215,16 @@ class _Prepared:
     S0: Array  # (m, 4) spool states at the segment starts (the rig model's)
     out: Array
     nd: int  # drive variables of this experiment (0 with pressures)
+    sP: float  # pressure noise [Pa] (0 without pressures)
 
     @property
     def rows(self) -> int:
         return int(self.idx.shape[0])
+
+    @property
+    def nch(self) -> int:
+        """Channels compared: x, F, and the four pressures when logged."""
+        return 2 if self.data.P is None else 6
 
 
 def _prepare(d: FitData, seg_len: int, stride: int, rig: RigParams, kind: int,
@@ -226,8 +240,19 @@ def _prepare(d: FitData, seg_len: int, stride: int, rig: RigParams, kind: int,
     offsets = np.concatenate([[0], np.cumsum(-(-seg.lengths // stride))])
     m = seg.m
     return _Prepared(d, seg, idx, offsets, np.zeros((m, 10)),
-                     np.ascontiguousarray(spools[seg.starts]), np.zeros((idx.shape[0], 2)),
-                     0 if d.P is not None else m)  # fmt: skip
+                     np.ascontiguousarray(spools[seg.starts]), np.zeros((idx.shape[0], 6)),
+                     0 if d.P is not None else m, _pressure_noise(d.P))  # fmt: skip
+
+
+def _pressure_noise(P: Array | None) -> float:
+    """The noise of logged pressures [Pa], from their second differences (white noise e
+    gives var(e[k+1] - 2 e[k] + e[k-1]) = 6 var(e); the median absolute deviation ignores
+    the fast transients), at least :data:`_P_FLOOR`; 0 without pressures."""
+    if P is None:
+        return 0.0
+    d2 = np.diff(P, 2, axis=0)
+    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
+    return max(_P_FLOOR, float(np.median(1.4826 * mad / math.sqrt(6.0))))
 
 
 def fit(
@@ -263,6 +288,8 @@ def fit(
     if model not in MODELS:
         raise ParameterError(f"identify: unknown model {model!r}: allowed {', '.join(MODELS)}")
     kind, left_out = MODELS[model]
+    if all(d.P is None for d in data):
+        left_out = (*left_out, *PRESSURE_PARAMS)
     free = np.array([i for i, n in enumerate(PARAMS) if n not in left_out])
     nf = free.shape[0]
     names = tuple(PARAMS[i] for i in free)
@@ -277,7 +304,7 @@ def fit(
     nsub = substeps
     h = Ts / nsub
     nd = sum(p.nd for p in preps)
-    nres = sum(2 * p.rows for p in preps)
+    nres = sum(p.nch * p.rows for p in preps)
     empty_P = np.zeros((0, 4))
 
     def full(y: Array) -> Array:
@@ -305,11 +332,13 @@ def fit(
                 p.X0[:, 8] += th[8]
             replay(kind, pp, p.data.u, th[7], th[8], seg.starts, seg.lengths, p.X0, nsub, h,
                    stride, p.out)  # fmt: skip
-            rx = (p.out[:, 0] - p.data.x[p.idx]) / sx
-            rF = (p.out[:, 1] - p.data.F[p.idx]) / sF
-            r[row : row + p.rows] = rx
-            r[row + p.rows : row + 2 * p.rows] = rF
-            row += 2 * p.rows
+            n = p.rows
+            r[row : row + n] = (p.out[:, 0] - p.data.x[p.idx]) / sx
+            r[row + n : row + 2 * n] = (p.out[:, 1] - p.data.F[p.idx]) / sF
+            if p.data.P is not None:
+                dP = (p.out[:, 2:6] - p.data.P[p.idx]) / p.sP
+                r[row + 2 * n : row + 6 * n] = dP.T.ravel()
+            row += p.nch * n
         bad = ~np.isfinite(r)
         if bad.any():
             r[bad] = 1e4
@@ -324,10 +353,13 @@ def fit(
             y0[col : col + p.nd] = (base[3] * v0 + base[4] * np.sign(v0)) / _D_SCALE
             col += p.nd
     lo_g = np.array([-math.log(3), -math.log(3), -math.log(10), -math.log(5), -math.log(20),
-                     -5.0, -math.log(10), -10.0, -10.0, 0.0])  # fmt: skip
+                     -5.0, -math.log(10), -10.0, -10.0, 0.0, -math.log(3),
+                     math.log(1.0 / base[11])])  # fmt: skip
     hi_g = np.array([math.log(3), math.log(3), math.log(10), math.log(5), math.log(20), 3.0,
-                     math.log(10), 10.0, 10.0, 20.0])  # fmt: skip
-    # (offsets +-1 V; c_p in [0, 20] 1/V: a leakage that grows with the opening)
+                     math.log(10), 10.0, 10.0, 20.0, math.log(3),
+                     math.log(5.0 / 3.0 / base[11])])  # fmt: skip
+    # (offsets +-1 V; c_p in [0, 20] 1/V: a leakage that grows with the opening; V0 within
+    # a factor 3; kappa in [1, 5/3], the rig file's range)
     dmax = (3.0 * base[5] + 200.0) / _D_SCALE
     lo = np.concatenate([lo_g[free], np.full(nd, -dmax)])
     hi = np.concatenate([hi_g[free], np.full(nd, dmax)])
@@ -336,11 +368,11 @@ def fit(
     sp[:, :nf] = 1
     row, col = 0, nf
     for p in preps:
-        for j in range(p.nd):
+        for j in range(p.nd):  # (only logs without pressures have drives: two channels)
             a, b = int(p.offsets[j]), int(p.offsets[j + 1])
             sp[row + a : row + b, col + j] = 1
             sp[row + p.rows + a : row + p.rows + b, col + j] = 1
-        row += 2 * p.rows
+        row += p.nch * p.rows
         col += p.nd
 
     def solve(start: Array) -> Any:
@@ -399,14 +431,18 @@ def fit(
     row = 0
     for p in preps:
         d = p.data
+        withP = d.P is not None
         traces[d.name] = FitTrace(p.idx * Ts, d.x[p.idx], d.F[p.idx], p.out[:, 0].copy(),
-                                  p.out[:, 1].copy(), p.seg.starts * Ts)  # fmt: skip
-        rx = rf[row : row + p.rows] * sx
-        rF = rf[row + p.rows : row + 2 * p.rows] * sF
-        rms[p.data.name] = {
-            "x": float(np.sqrt(np.mean(rx**2))),
-            "F": float(np.sqrt(np.mean(rF**2))),
+                                  p.out[:, 1].copy(), p.seg.starts * Ts,
+                                  d.P[p.idx] if d.P is not None else None,
+                                  p.out[:, 2:6].copy() if withP else None)  # fmt: skip
+        n = p.rows
+        rms[d.name] = {
+            "x": float(np.sqrt(np.mean((rf[row : row + n] * sx) ** 2))),
+            "F": float(np.sqrt(np.mean((rf[row + n : row + 2 * n] * sF) ** 2))),
         }
-        row += 2 * p.rows
+        if withP:
+            rms[d.name]["P"] = float(np.sqrt(np.mean((rf[row + 2 * n : row + 6 * n] * p.sP) ** 2)))
+        row += p.nch * n
     return FitResult(names, th, se, base[free], ident, corr, rms, time.perf_counter() - t0,
                      nfev_total, str(res.message), model, traces)  # fmt: skip

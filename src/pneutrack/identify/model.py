@@ -50,6 +50,7 @@ from pneutrack.plant.packed import (
     I_FC,
     I_FS,
     I_INV_VS,
+    I_KAPPA,
     I_KP0,
     I_KP_U,
     I_KQA,
@@ -57,6 +58,7 @@ from pneutrack.plant.packed import (
     I_P10,
     I_P20,
     I_STRIBECK,
+    I_V0,
     I_VS,
     NX,
 )
@@ -65,6 +67,7 @@ from pneutrack.sampled import STATUS_OK, advance
 __all__ = [
     "MODELS",
     "PARAMS",
+    "PRESSURE_PARAMS",
     "Segments",
     "initial_states",
     "model_pp",
@@ -82,8 +85,11 @@ MODELS: dict[str, tuple[int, tuple[str, ...]]] = dict(
 
 #: The parameters the fit estimates, in the order of its vector.
 PARAMS: tuple[str, ...] = (
-    "k_qa", "k_qb", "k_p0", "B", "F_c", "F_s", "v_s", "u_off_a", "u_off_b", "c_p",
+    "k_qa", "k_qb", "k_p0", "B", "F_c", "F_s", "v_s", "u_off_a", "u_off_b", "c_p", "V0",
+    "kappa",
 )  # fmt: skip
+#: The parameters only logged chamber pressures determine (left out without them).
+PRESSURE_PARAMS: tuple[str, ...] = ("V0", "kappa")
 
 
 def spool_track(u: Array, rig: RigParams) -> tuple[Array, Array]:
@@ -155,6 +161,7 @@ def model_pp(
         pp[I_KP_U] = float(theta[9])
     pp[I_KQA], pp[I_KQB], pp[I_KP0], pp[I_B] = k_qa, k_qb, k_p0, B
     pp[I_FC], pp[I_FS], pp[I_VS], pp[I_INV_VS] = F_c, F_s, v_s, 1.0 / v_s
+    pp[I_V0], pp[I_KAPPA] = float(theta[10]), float(theta[11])  # neither moves the calibration
     return pp
 
 
@@ -286,7 +293,8 @@ def replay(
 ) -> int:  # pragma: no cover - compiled
     """Run every segment of plant ``kind`` (``PAPER`` or ``RIG``) from its initial state
     X0[j] with the logged commands ``u`` (n, 2) plus the null offsets; write the model's
-    (x, F) at every ``stride``-th sample of each segment into consecutive rows of ``out``.
+    (x, F, P_a1, P_a2, P_b1, P_b2) at every ``stride``-th sample of each segment into
+    consecutive rows of ``out`` (rows, 6).
     A segment whose integration fails (a pressure outside (0, 100 bar)) has NaN from there
     on. Returns the rows written."""
     work = np.zeros((6, NX))
@@ -303,9 +311,9 @@ def replay(
                 if ok:
                     out[row, 0] = X[0]
                     out[row, 1] = force(X, pp)
+                    out[row, 2:6] = X[2:6]
                 else:
-                    out[row, 0] = np.nan
-                    out[row, 1] = np.nan
+                    out[row, :] = np.nan
                 row += 1
             if ok:
                 ua[0] = u[k0 + i, 0] + off_a

@@ -27,6 +27,8 @@ KEYS: dict[str, tuple[str, str]] = {
     "F_c": ("paper", "F_c"),
     "F_s": ("friction", "F_s"),
     "v_s": ("friction", "v_s"),
+    "V0": ("paper", "V0"),
+    "kappa": ("paper", "kappa"),
 }
 
 #: The shipped experiment that determines each parameter
@@ -42,6 +44,8 @@ WHICH_EXPERIMENT: dict[str, str] = {
     "u_off_a": "ident-hold",
     "u_off_b": "ident-hold",
     "c_p": "ident-prbs with ident-hold",
+    "V0": "ident-ramps with the chamber pressures logged (long strokes)",
+    "kappa": "ident-chirp with the chamber pressures logged",
 }
 
 
@@ -114,7 +118,10 @@ def fit_json(r: FitResult, sources: list[str]) -> dict[str, object]:
             for i, name in enumerate(r.names)
         },
         "correlation": {"names": list(r.names), "matrix": corr.tolist()},
-        "residual_rms": {k: {"x_m": v["x"], "F_N": v["F"]} for k, v in r.rms.items()},
+        "residual_rms": {
+            k: {"x_m": v["x"], "F_N": v["F"], **({"P_Pa": v["P"]} if "P" in v else {})}
+            for k, v in r.rms.items()
+        },
         "evaluations": r.nfev,
         "seconds": r.seconds,
         "optimizer": r.message,
@@ -130,5 +137,6 @@ def table(r: FitResult) -> str:
             f"{name:10s} {r.base[i]:11.4g} {r.estimate[i]:11.4g} {r.stderr[i]:10.2g}  {mark}"
         )
     for k, v in r.rms.items():
-        rows.append(f"residual RMS {k}: x {1e3 * v['x']:.3f} mm, F {v['F']:.2f} N")
+        P = f", P {1e-3 * v['P']:.2f} kPa" if "P" in v else ""
+        rows.append(f"residual RMS {k}: x {1e3 * v['x']:.3f} mm, F {v['F']:.2f} N{P}")
     return "\n".join(rows)

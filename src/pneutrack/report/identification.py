@@ -49,9 +49,12 @@ def figure_name(experiment: str) -> str:
 
 
 def fit_figure(name: str, tr: FitTrace) -> Figure:
-    """Measured x and F (solid) against the model's (dashed), and the residuals."""
-    fig = new_figure(11.0, 6.4, top=0.93, bottom=0.08)
-    axes = fig.subplots(2, 2, sharex=True, height_ratios=[2.0, 1.0])
+    """Measured x and F (solid) against the model's (dashed), and the residuals; the
+    chamber pressures below when the log has them."""
+    withP = tr.P is not None and tr.P_model is not None
+    fig = new_figure(11.0, 9.0 if withP else 6.4, top=0.94, bottom=0.07)
+    ratios = [2.0, 1.0, 2.0] if withP else [2.0, 1.0]
+    axes = fig.subplots(len(ratios), 2, sharex=True, height_ratios=ratios)
     chans = (
         ("x [mm]", 1e3 * tr.x, 1e3 * tr.x_model),
         ("F [N]", tr.F, tr.F_model),
@@ -68,6 +71,17 @@ def fit_figure(name: str, tr: FitTrace) -> Figure:
         style_axes(axr, "model − measured", xlabel="t [s]")
         if col == 0:
             ax.legend(loc="best", fontsize=8, frameon=False)
+    if tr.P is not None and tr.P_model is not None:
+        for col, (cyl, js) in enumerate((("a", (0, 1)), ("b", (2, 3)))):
+            ax = axes[2, col]
+            for j, ls in zip(js, ("-", ":"), strict=True):
+                ch = ("1", "2")[j % 2]
+                ax.plot(tr.t, 1e-5 * tr.P[:, j], color=REF_COLOR, lw=0.8, ls=ls,
+                        label=f"P_{cyl}{ch} measured")  # fmt: skip
+                ax.plot(tr.t, 1e-5 * tr.P_model[:, j], color=MODEL_COLOR, lw=0.8, ls="--",
+                        label=f"P_{cyl}{ch} model")  # fmt: skip
+            style_axes(ax, "P [bar abs]", f"cylinder {cyl}: chamber pressures", xlabel="t [s]")
+            ax.legend(loc="best", fontsize=7, frameon=False, ncol=2)
     return fig
 
 
@@ -119,7 +133,10 @@ def identify_html(
             f"{100 * rel:.2g} %" if math.isfinite(rel) and not name.startswith("u_off") else "",
             "yes" if r.identified[i] else f"NO: run {which.get(name, '?')}",
         ])  # fmt: skip
-    res_rows = [[k, f"{1e3 * v['x']:.3f}", f"{v['F']:.2f}"] for k, v in r.rms.items()]
+    res_rows = [
+        [k, f"{1e3 * v['x']:.3f}", f"{v['F']:.2f}", f"{1e-3 * v['P']:.2f}" if "P" in v else "—"]
+        for k, v in r.rms.items()
+    ]
     body = [
         "<h1>Rig identification</h1>",
         f'<p class="muted">From: {", ".join(sources)}. Fit model: <b>{r.model}</b>, '
@@ -132,7 +149,7 @@ def identify_html(
         "value in rig.toml.</p>",
         table(["parameter", "base", "estimate", "std error", "relative", "identified"], rows),
         "<h2>Residuals</h2>",
-        table(["experiment", "RMS x [mm]", "RMS F [N]"], res_rows),
+        table(["experiment", "RMS x [mm]", "RMS F [N]", "RMS P [kPa]"], res_rows),
         "<h2>Measured against re-simulated</h2>",
         '<p class="muted">Each log is cut into segments (thin vertical lines), each started '
         "from the measurements and run with the logged valve commands.</p>",
