@@ -114,6 +114,10 @@ def test_a_csv_of_other_software_fits_as_its_run_directory(
     assert np.all(np.abs(a.estimate - b.estimate) < 0.1 * a.stderr)
 
 
+def _csv(rows: list[tuple[float, ...]]) -> str:
+    return "t,u_a,u_b,x_meas,F_meas\n" + "".join(",".join(map(repr, r)) + "\n" for r in rows)
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [
@@ -123,6 +127,10 @@ def test_a_csv_of_other_software_fits_as_its_run_directory(
         (["LOG", "--out", "OTHER"], "holds other files"),
         (["missing-dir", "--out", "NEW"], "missing-dir"),
         (["LOG", "--out", "NEW", "--columns", "x_meas=pos:kN"], "x_meas"),
+        (["CONST", "--out", "NEW"], "no excitation"),
+        (["BACKWARDS", "--out", "NEW"], "row"),
+        (["NANROW", "--out", "NEW"], "row"),
+        (["LOG", "--out", "NEW", "--rig", "FILE"], "FILE"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(
@@ -130,9 +138,20 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(
     args: list[str], needle: str,
 ) -> None:  # fmt: skip
     (tmp_path / "FILE").write_text("x")
+    rows = [(k * 1e-3, 0.0, 0.0, 0.143, 0.0) for k in range(3000)]
+    (tmp_path / "CONST").write_text(_csv(rows))
+    rows = [(k * 1e-3, 0.1 * (k % 7 == 0), 0.0, 0.143 + 1e-4 * (k % 5), float(k % 3))
+            for k in range(3000)]  # fmt: skip
+    back = list(rows)
+    back[1500] = (back[1400][0], *back[1500][1:])
+    (tmp_path / "BACKWARDS").write_text(_csv(back))
+    nan = list(rows)
+    nan[2000] = (nan[2000][0], float("nan"), *nan[2000][2:])
+    (tmp_path / "NANROW").write_text(_csv(nan))
     (tmp_path / "OTHER").mkdir()
     (tmp_path / "OTHER" / "notes.txt").write_text("mine")
     subst = {"LOG": str(plan_logs[0]), "FILE": str(tmp_path / "FILE"),
+             **{k: str(tmp_path / k) for k in ("CONST", "BACKWARDS", "NANROW")},
              "OTHER": str(tmp_path / "OTHER"), "NEW": str(tmp_path / "NEW"),
              "missing-dir": str(tmp_path / "missing-dir")}  # fmt: skip
     assert main(["identify", *(subst.get(a, a) for a in args)]) == 2
