@@ -81,7 +81,7 @@ def main() -> None:
                 X0 = np.zeros((seg.m, 10))
                 initial_states(pp, seg.x0, seg.v0, seg.F0, np.zeros(seg.m), np.zeros((0, 4)),
                                X0)  # fmt: skip
-                out = np.zeros((d.x.shape[0], 2))
+                out = np.zeros((d.x.shape[0], 6))
                 replay(kind, pp, d.u, 0.0, 0.0, seg.starts, seg.lengths, X0, 1, rig.timing.Ts,
                        10, out)  # fmt: skip
             t_eval.append(time.perf_counter() - t0)

@@ -4,6 +4,7 @@ plan's logs, the same fit from a CSV of other software, and one-line refusals.""
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +115,7 @@ def test_a_csv_of_other_software_fits_as_its_run_directory(
     assert np.all(np.abs(a.estimate - b.estimate) < 0.1 * a.stderr)
 
 
-def _csv(rows: list[tuple[float, ...]]) -> str:
+def _csv(rows: Sequence[tuple[float, ...]]) -> str:
     return "t,u_a,u_b,x_meas,F_meas\n" + "".join(",".join(map(repr, r)) + "\n" for r in rows)
 
 

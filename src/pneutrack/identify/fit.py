@@ -3,9 +3,11 @@
 Unknowns
 --------
 The rig's parameters of :data:`~pneutrack.identify.model.PARAMS` (valve flow gains, leakage,
-viscous and Coulomb friction, breakaway, Stribeck velocity, valve null offsets), and per
-segment of every log the drive D that no sensor measures (nuisance parameters, module
-docstring of :mod:`pneutrack.identify.model`). The optimizer works on scaled variables:
+viscous and Coulomb friction, breakaway, Stribeck velocity, valve null offsets; with
+logged pressures the dead volume V0 and the polytropic exponent kappa), and per
+segment of every log without pressures the drive D that no sensor measures (nuisance
+parameters, module docstring of :mod:`pneutrack.identify.model`). The optimizer works on
+scaled variables:
 
 * logarithms of the positive parameters relative to the base file's value (so every
   variable is of order 1 and a factor of 2 either way is one unit of ln 2), with
@@ -14,7 +16,8 @@ docstring of :mod:`pneutrack.identify.model`). The optimizer works on scaled var
 
 Residuals are the model's x and F minus the measured ones at every ``stride``-th sample,
 divided by the measurement's noise (sensor noise and quantization of the rig file's
-converters), so both channels weigh alike. Each drive moves the residuals of its own
+converters), so both channels weigh alike; logged pressures likewise, divided by their
+noise estimated from the logs (:func:`_pressure_noise`). Each drive moves the residuals of its own
 segment only; the Jacobian's sparsity says so and finite differences then cost one model
 run per global parameter plus one for all drives together.
 
@@ -24,6 +27,11 @@ From the Jacobian J at the solution: ``cov = s^2 (J' J)^-1`` with s^2 the residu
 variance (cost over degrees of freedom), taken for the global parameters from the full
 inverse (the drives marginalized), mapped to the parameters by the delta method. A
 parameter whose relative standard error exceeds 50 % is not determined by the data.
+
+Two starts
+----------
+The second starts from the first one's solution with a small breakaway excess
+F_s - F_c; the lower cost wins (:func:`fit`).
 """
 
 from __future__ import annotations

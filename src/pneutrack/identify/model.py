@@ -1,13 +1,21 @@
-"""The grey-box model the fit simulates: the paper plant with the rig's friction law.
+"""The grey-box models the fit simulates (:data:`MODELS`), driven by the logged commands.
 
-The plant is Eqs. (1)-(6) with the linear valve flows of Eqs. (7)-(10) (the paper plant of
-:mod:`pneutrack.plant`), their leakage growing with the valve's opening,
-``k_p0 (1 + c_p |u|)`` (an orifice's pressure sensitivity does: on the virtual rig the
-leakage seen by a 0.2 V excitation is 1.33 times the centre value, and with c_p the centre
-value is found to within 6 %), and Stribeck friction with stiction,
-``B v + (F_c + (F_s - F_c) exp(-(v/v_s)^2)) sgn(v)`` with breakaway F_s, the law of the
-virtual rig. It is driven by the *logged* valve commands plus a null offset per valve (a
-real valve's centre is never exactly at 0 V), and compared with the measured x and F.
+``'rig'`` (the default): the rig file's own plant, as :mod:`pneutrack.plant` simulates the
+virtual rig: Eqs. (1)-(6) with its 5/3 valves (spools following the command through the
+rig file's second-order dynamics, ISO 6358 orifices to supply and exhaust, centre
+leakage) and Stribeck friction with stiction,
+``B v + (F_c + (F_s - F_c) exp(-(v/v_s)^2)) sgn(v)`` with breakaway F_s. The fitted k_qa,
+k_qb, k_p0 scale the valves' conductances (:func:`model_pp`); :func:`rig_gains` turns
+them into what the scaled valves linearize to, the rig file's meaning of those keys.
+
+``'paper'``: Eqs. (1)-(6) with the linear valve flows of Eqs. (7)-(10) (the paper plant),
+their leakage growing with the valve's opening, ``k_p0 (1 + c_p |u|)``, the same
+friction, and the commands passed through the rig file's valve dynamics
+(:func:`valve_filter`). On the virtual rig its linear flows bias the flow gains by 5-8 %.
+
+Both are driven by the *logged* valve commands plus a null offset per valve (a real
+valve's centre is never exactly at 0 V), and compared with the measured x and F (and the
+chamber pressures where logged, which also determine V0 and kappa).
 
 Multiple shooting
 -----------------
@@ -17,6 +25,7 @@ starts from a state taken from the measurements:
 
 * x: the mean of the first few measured positions; v: the slope of a line through the
   measured positions around the start (0 when the piston rests);
+* the spools (rig model) where the logged commands put them (:func:`spool_track`);
 * the pressures from the measured force F and the drive D = F_b - F_a, which no sensor
   gives: D is a free parameter of each segment (a *nuisance* parameter). With each
   cylinder's chamber pressures at their steady structure ``P_1 = P10 + d``,
@@ -25,8 +34,8 @@ starts from a state taken from the measurements:
 
 With chamber pressures logged, the segments start from them instead and D is not needed.
 
-One compiled call (:func:`replay`) runs every segment and writes the modelled x and F at
-every ``stride``-th sample: one residual evaluation of the fit.
+One compiled call (:func:`replay`) runs every segment and writes the modelled x, F and
+pressures at every ``stride``-th sample: one residual evaluation of the fit.
 """
 
 from __future__ import annotations
