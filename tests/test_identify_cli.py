@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from offline_page import images_shown, needs_chromium, offline_dom  # the system Chromium
 
 from pneutrack.cli import main
 from pneutrack.discrete import build_controller
@@ -94,6 +95,17 @@ def test_identify_the_virtual_rig_from_the_plans_logs(
     # An earlier identification is kept unless --force.
     assert main(argv) == 2
     assert "earlier identification" in capsys.readouterr().err
+
+
+@pytest.mark.integration
+@needs_chromium
+def test_the_identification_page_displays_every_figure_offline_in_chromium(
+    plan_logs: list[Path], tmp_path: Path
+) -> None:
+    out = tmp_path / "id"
+    assert main(["identify", *map(str, plan_logs[:2]), "--out", str(out)]) == 0
+    dom = offline_dom(out / "report.html", tmp_path / "profile")
+    assert images_shown(dom) == (3, 3)  # two experiments and the correlation matrix
 
 
 def test_a_csv_of_other_software_fits_as_its_run_directory(

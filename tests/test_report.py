@@ -9,17 +9,15 @@ whether it decoded (naturalWidth > 0). It is skipped only when Chromium is not i
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from offline_page import images_shown, needs_chromium, offline_dom  # the system Chromium
 
 from pneutrack.reproduce import reproduce
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
 @pytest.fixture(scope="module")
@@ -89,28 +87,12 @@ def test_markdown_summary_has_tables_in_mm_and_n(tree: Path) -> None:
     assert "## The paper's claims" in md
 
 
-@pytest.mark.skipif(
-    CHROMIUM is None, reason="chromium is not installed (CI installs the Debian package)"
-)
+@needs_chromium
 def test_report_displays_every_figure_offline_in_chromium(tree: Path, tmp_path: Path) -> None:
     html = tree / "report.html"
-    cmd = [
-        str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        "--no-first-run", "--disable-extensions",
-        f"--user-data-dir={tmp_path / 'profile'}",
-        "--proxy-server=http://127.0.0.1:9", "--proxy-bypass-list=<-loopback>",  # dead port
-        "--virtual-time-budget=10000", "--dump-dom", html.as_uri(),
-    ]  # fmt: skip
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-2000:]
-    dom = out.stdout
-    total = re.search(r'data-images-total="(\d+)"', dom)
-    ok = re.search(r'data-images-ok="(\d+)"', dom)
-    assert total and ok, "the page's script did not run"
+    dom = offline_dom(html, tmp_path / "profile")
     expected = (html.read_text(encoding="utf-8")).count("<img ")
-    assert int(total.group(1)) == expected > 0
-    assert int(ok.group(1)) == expected
+    assert images_shown(dom) == (expected, expected) and expected > 0
     assert 'data-loaded="0"' not in dom
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from offline_page import images_shown, needs_chromium, offline_dom  # the system Chromium
 
 from pneutrack import cli
 from pneutrack.metrics import run_metrics
@@ -333,24 +334,10 @@ def test_not_a_run_directory_is_one_line_exit_2(tmp_path: Path, content: str) ->
     assert not (d / "report.html").exists()
 
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-
-
-@pytest.mark.skipif(
-    CHROMIUM is None, reason="chromium is not installed (CI installs the Debian package)"
-)
+@needs_chromium
 def test_run_report_displays_its_figure_offline_in_chromium(
     tripped_dir: Path, tmp_path: Path
 ) -> None:
     d = _copy(tripped_dir, tmp_path)
     assert cli.main(["report", str(d)]) == 0
-    cmd = [
-        str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        "--no-first-run", "--disable-extensions", f"--user-data-dir={tmp_path / 'profile'}",
-        "--proxy-server=http://127.0.0.1:9", "--proxy-bypass-list=<-loopback>",  # dead port
-        "--virtual-time-budget=10000", "--dump-dom", (d / "report.html").as_uri(),
-    ]  # fmt: skip
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert 'data-images-total="1"' in out.stdout and 'data-images-ok="1"' in out.stdout
+    assert images_shown(offline_dom(d / "report.html", tmp_path / "profile")) == (1, 1)
