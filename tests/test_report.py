@@ -87,6 +87,43 @@ def test_markdown_summary_has_tables_in_mm_and_n(tree: Path) -> None:
     assert "## The paper's claims" in md
 
 
+def test_the_terminal_summary_fits_100_columns(tmp_path: Path) -> None:
+    """The metrics table is split into stacked tables, each led by the key columns, and the
+    claims are wrapped."""
+    from pneutrack.report.markdown import text_summary
+
+    summary = reproduce(tmp_path / "t", scenarios=["fig10a"], controllers=["p", "proposed"],
+                        duration=0.6, jobs=1, extras=False)  # fmt: skip
+    text = text_summary(summary)
+    assert max(map(len, text.splitlines())) <= 100
+    assert text.count("RMS e_x [mm]") == 1 and "saturated u_a/u_b [%]" in text
+    assert text.count("scenario  controller") >= 2  # every block has the key columns
+
+
+def test_every_markdown_table_renders_as_a_table(tree: Path) -> None:
+    """Parsed by markdown-it-py (GFM tables): every table of summary.md is one, and each row
+    has as many cells as its header (an unescaped | in max|e_x| split the cells)."""
+    from markdown_it import MarkdownIt
+
+    md = (tree / "summary.md").read_text(encoding="utf-8")
+    tokens = MarkdownIt("commonmark").enable("table").parse(md)
+    separators = sum(1 for ln in md.splitlines() if ln.startswith("|---"))
+    tables = [i for i, t in enumerate(tokens) if t.type == "table_open"]
+    assert len(tables) == separators >= 2
+    for i in tables:
+        cells: list[int] = []
+        for t in tokens[i:]:
+            if t.type == "tr_open":
+                cells.append(0)
+            elif t.type in ("th_open", "td_open"):
+                cells[-1] += 1
+            elif t.type == "table_close":
+                break
+        assert len(cells) >= 2 and len(set(cells)) == 1, cells
+    html = MarkdownIt("commonmark").enable("table").render(md)
+    assert "max|e_x| [mm]</th>" in html
+
+
 @needs_chromium
 def test_report_displays_every_figure_offline_in_chromium(tree: Path, tmp_path: Path) -> None:
     html = tree / "report.html"

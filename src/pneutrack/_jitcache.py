@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 # Every source file with compiled code or constants compiled into it, relative to the package
-# (tests/test_jitcache.py checks that every file using numba's njit is listed).
+# (a test checks that every file using numba's njit is listed).
 KERNEL_SOURCES = (
     "iso6358.py",
     "plant/packed.py",

@@ -442,7 +442,7 @@ class TimingParams(_Table):
             "-",
             "RK4 steps of the plant per control sample; 2 (0.5 ms) is the largest step that "
             "keeps the rig's closed-loop response within 0.1 % of a ten times finer step "
-            "(benchmarks/bench_sim.py, tests/test_sim.py)",
+            "(measured by the project's simulator benchmark and tests)",
         ),
     )
     delay_samples: int = field(

@@ -65,7 +65,7 @@ _EPS_T = 1e-12
 #: Feedback taps of a Fibonacci LFSR with a primitive polynomial of each order n:
 #: x^n + the other taps' powers + 1, as listed for maximum-length counters in Xilinx
 #: XAPP052, Table 3. Each gives the full period 2^n - 1 (verified: orders up to 16 by
-#: ``tests/test_signals.py``, 17-24 once by the same loop).
+#: the waveform tests, 17-24 once by the same loop).
 LFSR_TAPS: dict[int, tuple[int, ...]] = {
     3: (3, 2), 4: (4, 3), 5: (5, 3), 6: (6, 5), 7: (7, 6), 8: (8, 6, 5, 4), 9: (9, 5),
     10: (10, 7), 11: (11, 9), 12: (12, 6, 4, 1), 13: (13, 4, 3, 1), 14: (14, 5, 3, 1),

@@ -33,7 +33,7 @@ __all__ = [
 # FESTO's published data. This fraction of the nominal flow is the blocked-port leakage
 # that reproduces Table 1's k_p0 = 3.09e-9 (kg/s)/Pa with the paper's hardware (SMC 40 mm
 # bore, 12 mm rod, 300 mm stroke; MPYE-5 valves of 700 and 350 l/min; 3.85 bar gauge supply,
-# b = 0.3): tests/test_catalogue.py recomputes it.
+# b = 0.3): the catalogue tests recompute it.
 LEAKAGE_FRACTION = 0.1413
 
 GROUPS = ("cylinders", "valves", "supply and air", "friction", "sensors", "safety")

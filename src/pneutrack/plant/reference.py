@@ -7,9 +7,9 @@ solving each cylinder's equilibrium with ``scipy.optimize.fsolve`` (MINPACK hybr
 shares the flow law, the small-signal gains and the calibration formulas with the
 compiled path, so a comparison isolates the root finder and the compiled iteration.
 
-Not on any production path: nothing in the package imports this module. The tests
-(``tests/test_plant.py``) and ``benchmarks/bench_calibration.py`` import it to compare in
-the same run. Importing it imports scipy.
+Not on any production path: nothing in the package imports this module. The plant's
+tests and the calibration benchmark import it to compare in the same run. Importing it
+imports scipy.
 """
 
 from __future__ import annotations

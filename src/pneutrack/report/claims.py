@@ -410,8 +410,8 @@ def _invariance(R: RunIndex) -> list[Claim]:
                 f"{saturation_text(runs, R.s.rig.u_max)}{asks}"
                 ", so the response depends on the step's size and direction "
                 "(A1 != A2, supply and exhaust flows differ), and friction adds a "
-                "direction-dependent force. See the small-step test in tests/test_claims.py: "
-                "on the paper plant, unsaturated, the normalized responses agree."
+                "direction-dependent force. On the paper plant, with steps small enough not to "
+                "saturate, the normalized responses agree (checked by the project's tests)."
             )
         out.append(_claim(cid, fig, claim, measure, "agrees" if ok else "disagrees", rows, expl))
     return out

@@ -6,7 +6,8 @@ Reads the :class:`~pneutrack.report.summary.ReproduceSummary` of
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import textwrap
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Literal
 
@@ -20,6 +21,7 @@ __all__ = [
     "metrics_rows",
     "text_table",
     "text_summary",
+    "TERMINAL_WIDTH",
     "markdown",
     "write_markdown",
     "VERDICT_MARK",
@@ -61,8 +63,13 @@ def _step_pair(
     return " / ".join(out)
 
 
-def metrics_rows(summary: ReproduceSummary, groups: Sequence[str] = ("paper",)) -> list[list[str]]:
-    """One row per run of the given groups, columns :data:`HEADER` (mm and N)."""
+def metrics_rows(
+    summary: ReproduceSummary,
+    groups: Sequence[str] = ("paper",),
+    label: Callable[[str], str] = row_label,
+) -> list[list[str]]:
+    """One row per run of the given groups, columns :data:`HEADER` (mm and N); ``label``
+    names a row from its key."""
     rows = []
     for r in summary.runs:
         if r.group not in groups:
@@ -73,7 +80,7 @@ def metrics_rows(summary: ReproduceSummary, groups: Sequence[str] = ("paper",)) 
         rows.append(
             [
                 name,
-                row_label(m.controller),
+                label(m.controller),
                 _f(w.e_x.rms, 1e3),
                 _f(w.e_x.max_abs, 1e3, 2),
                 _f(w.e_f.rms, 1.0, 2),
@@ -90,34 +97,78 @@ def metrics_rows(summary: ReproduceSummary, groups: Sequence[str] = ("paper",)) 
     return rows
 
 
-def format_text_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """Fixed-width text table: the first two columns left-aligned, the rest right-aligned."""
+def format_text_table(
+    header: Sequence[str], rows: Sequence[Sequence[str]], width: int | None = None
+) -> str:
+    """Fixed-width text table: the first two columns left-aligned, the rest right-aligned.
+
+    With ``width``, a table wider than that is split into stacked tables of at most
+    ``width`` columns each, every one led by the first two (key) columns.
+    """
     allr = [list(header), *[list(r) for r in rows]]
     widths = [max(len(r[i]) for r in allr) for i in range(len(header))]
-    lines = []
-    for k, r in enumerate(allr):
-        lines.append(
-            "  ".join(c.rjust(widths[i]) if i > 1 else c.ljust(widths[i]) for i, c in enumerate(r))
-        )
-        if k == 0:
-            lines.append("  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    groups: list[list[int]] = [list(range(2, len(header)))]
+    if width is not None and sum(widths) + 2 * (len(widths) - 1) > width:
+        groups = [[]]
+        used = widths[0] + widths[1] + 2
+        for i in range(2, len(header)):
+            if groups[-1] and used + 2 + widths[i] > width:
+                groups.append([])
+                used = widths[0] + widths[1] + 2
+            groups[-1].append(i)
+            used += 2 + widths[i]
+    blocks = []
+    for g in groups:
+        cols = [0, 1, *g]
+        lines = []
+        for k, r in enumerate(allr):
+            cells = (r[i].rjust(widths[i]) if i > 1 else r[i].ljust(widths[i]) for i in cols)
+            lines.append("  ".join(cells).rstrip())
+            if k == 0:
+                lines.append("  ".join("-" * widths[i] for i in cols))
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
+
+
+TERMINAL_WIDTH = 100
+"""The widest line the terminal summary prints."""
 
 
 def text_table(summary: ReproduceSummary, groups: Sequence[str] = ("paper",)) -> str:
-    """Fixed-width text table of :func:`metrics_rows` for a terminal."""
-    return format_text_table(HEADER, metrics_rows(summary, groups))
+    """Fixed-width text table of :func:`metrics_rows` for a terminal, at most
+    :data:`TERMINAL_WIDTH` columns: split into stacked tables, the rows named by their
+    short keys, and a legend for a key that is not the label."""
+    rows = metrics_rows(summary, groups, label=str)
+    legend = sorted({r[1] for r in rows if row_label(r[1]) != r[1]})
+    notes = [f"{k}: {row_label(k)}" for k in legend]
+    return "\n".join([format_text_table(HEADER, rows, TERMINAL_WIDTH), *notes])
 
 
 def text_summary(summary: ReproduceSummary) -> str:
     """What ``reproduce`` and ``report`` print: the metrics table, then one line per claim."""
-    claims = [f"{VERDICT_MARK[c.verdict]:<16s} {c.claim}" for c in summary.claims]
+    claims = [
+        textwrap.fill(
+            c.claim,
+            TERMINAL_WIDTH,
+            initial_indent=f"{VERDICT_MARK[c.verdict]:<16s} ",
+            subsequent_indent=" " * 17,
+        )  # fmt: skip
+        for c in summary.claims
+    ]
     return "\n".join([text_table(summary), "", *claims])
 
 
+def _md_cell(text: str) -> str:
+    """A table cell: ``|`` escaped (``max|e_x|`` would split the cell), no line breaks."""
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
 def _md_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
+    def line(cells: Sequence[str]) -> str:
+        return "| " + " | ".join(map(_md_cell, cells)) + " |"
+
+    out = [line(header), "|" + "|".join("---" for _ in header) + "|"]
+    out += [line(r) for r in rows]
     return "\n".join(out)
 
 

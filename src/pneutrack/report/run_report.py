@@ -24,7 +24,7 @@ from pneutrack._types import JSON
 from pneutrack.errors import ParameterError
 from pneutrack.metrics import ChannelStats, RunMetrics
 from pneutrack.report.html import _e, _img, document, table
-from pneutrack.report.markdown import format_text_table
+from pneutrack.report.markdown import TERMINAL_WIDTH, format_text_table
 from pneutrack.report.run_dir import (
     RUN_KEYS,
     RunDir,
@@ -226,10 +226,10 @@ def text_summary(s: RunReport) -> str:
         f"{s.title} / {s.controller} / {s.where}: {_ending_line(s)}",
         *[f"  {r}" if r == s.unfinished else f"  partial: {r}" for r in s.partial_reasons],
         "",
-        format_text_table(METRIC_HEADER, metric_rows(m)),
+        format_text_table(METRIC_HEADER, metric_rows(m), TERMINAL_WIDTH),
     ]
     if m.steps:
-        lines += ["", format_text_table(STEP_HEADER, step_rows(m))]
+        lines += ["", format_text_table(STEP_HEADER, step_rows(m), TERMINAL_WIDTH)]
     lines += ["", _saturation(m, s.u_max)]
     if s.steady_skipped:
         lines.append("steady windows beyond the end, skipped: " + _windows(s.steady_skipped))

@@ -14,7 +14,7 @@ One sample k, at the deadline d_k = t_start + k Ts of an injected monotonic cloc
 
 With :class:`~pneutrack.rig.sim.SimBackend` and a :class:`~pneutrack.rig.clock.FakeClock`
 the log equals :func:`pneutrack.sim.simulate` on the same plant, controller, references
-and seed to round-off (tests/test_rig_loop.py), provided the reference rate limiter does
+and seed to round-off (the loop's tests check it), provided the reference rate limiter does
 not act (set ``[safety] ref_rate_x``, ``ref_rate_F`` high).
 
 Overrun policy (what happens when a cycle ends after the next deadline):

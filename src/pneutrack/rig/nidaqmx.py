@@ -5,7 +5,7 @@
    nidaqmx-python task API (``nidaqmx.Task()``, ``task.ai_channels.add_ai_voltage_chan``,
    ``task.ao_channels.add_ao_voltage_chan``, ``task.start``, ``task.read``,
    ``task.write``, ``task.stop``, ``task.close``) and tested only against a stand-in
-   module (tests/test_rig_nidaqmx.py). Check wiring, ranges and the safe state with the
+   module in the project's tests. Check wiring, ranges and the safe state with the
    air supply off before the first real run.
 
 Software-timed, on-demand I/O: one ``read()`` of both input channels and one ``write()``
