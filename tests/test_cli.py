@@ -58,11 +58,27 @@ def test_import_does_not_load_matplotlib_or_control() -> None:
     assert r.stdout.split() == ["False", "False"], r.stderr
 
 
-def test_simulate_writes_log_and_manifest(tmp_path: Path) -> None:
+def test_simulate_no_report_writes_the_run_only(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pneutrack.results import RUN_FILES
+
+    out = tmp_path / "run"
+    argv = ["simulate", "--scenario", "fig7a", "--duration", "0.2", "--no-report"]
+    assert main([*argv, "--out", str(out)]) == 0
+    assert {p.name for p in out.iterdir()} == set(RUN_FILES)
+    assert capsys.readouterr().out == ""
+
+
+def test_simulate_writes_log_and_manifest(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "run"
     rc = main(["simulate", "--scenario", "fig7a", "--controller", "p", "--plant", "rig",
                "--seed", "5", "--duration", "0.5", "--out", str(out)])  # fmt: skip
     assert rc == 0
+    printed = capsys.readouterr().out  # the run's statistics, as 'report DIR' prints them
+    assert "steady windows" in printed and "valve commands at the ±5 V limit" in printed
     with open(out / "log.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     assert tuple(rows[0]) == CHANNELS
@@ -77,6 +93,9 @@ def test_simulate_writes_log_and_manifest(tmp_path: Path) -> None:
         "rig.toml",
         "scenario.toml",
         "controller.json",
+        "metrics.json",
+        "figure.png",
+        "report.html",
     }
 
 

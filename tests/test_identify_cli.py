@@ -39,7 +39,7 @@ def plan_logs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     for scenario, controller in IDENT_PLAN:
         d = root / scenario
         assert main(["simulate", "--scenario", scenario, "--controller", controller,
-                     "--out", str(d)]) == 0  # fmt: skip
+                     "--no-report", "--out", str(d)]) == 0  # fmt: skip
         out.append(d)
     return out
 

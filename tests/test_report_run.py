@@ -273,7 +273,9 @@ def test_a_forced_run_leaves_no_file_of_the_run_it_replaces(
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert {f.name: f.read_bytes() for f in d.iterdir()} == before
     assert cli.main([command, *fast, "--force", *args]) == 0
-    assert {f.name for f in d.iterdir()} == set(RUN_FILES) | {"notes.txt"}
+    # simulate writes its own report (no SVG: the old figure.svg must be gone).
+    own = {"metrics.json", "figure.png", "report.html"} if command == "simulate" else set()
+    assert {f.name for f in d.iterdir()} == set(RUN_FILES) | own | {"notes.txt"}
     assert (d / "notes.txt").read_text() == "the user's own file\n"
     man = read_json(d / "manifest.json")
     assert man["kind" if command == "run" else "ended"] == (

@@ -24,7 +24,10 @@ from pneutrack.commands._common import (
 )
 
 NAME = "simulate"
-HELP = "simulate one scenario with one controller; writes DIR/log.csv and DIR/manifest.json"
+HELP = (
+    "simulate one scenario with one controller; writes DIR/log.csv, DIR/manifest.json, the "
+    "run's figure and report.html, and prints its statistics"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -42,6 +45,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--duration", type=positive_float, metavar="S", help="override the scenario's duration [s]"
     )
+    p.add_argument(
+        "--no-report", action="store_true",
+        help="write only the log and the manifest (no figure, report.html or statistics; "
+        "'pneutrack report DIR' makes them later)",
+    )  # fmt: skip
     add_out(p)
 
 
@@ -79,10 +87,12 @@ def run(args: argparse.Namespace) -> int:
         args.out, result, rig=rig, seed=args.seed, command=args.argv,
         controller=ctrl.to_dict(), scenario_toml=scenario.to_toml(), extra=extra,
     )  # fmt: skip
-    e_f, e_x = result.errors()
-    print(
-        f"{scenario.name} / {args.controller} / {args.plant}: {len(result)} samples, "
-        f"final e_f = {e_f[-1]:+.2f} N, e_x = {e_x[-1] * 1e3:+.3f} mm -> {args.out}",
-        file=sys.stderr,
-    )
+    if args.no_report:
+        print(f"{scenario.name} / {args.controller} / {args.plant}: {len(result)} samples -> "
+              f"{args.out}", file=sys.stderr)  # fmt: skip
+        return 0
+    from pneutrack.report.run_report import rebuild_run, text_summary
+
+    print(text_summary(rebuild_run(args.out)))
+    print(f"\n{len(result)} samples -> {args.out} (report.html, figure.png)", file=sys.stderr)
     return 0

@@ -103,15 +103,19 @@ def run_figure(
     title: str,
     controller: str,
     steady: Sequence[Sequence[float]] = (),
+    u_max: float | None = None,
 ) -> Figure:
-    """One run like the paper's Figs. 7-10: F and x on top, e_f and e_x below.
+    """One run like the paper's Figs. 7-10: F and x on top, e_f and e_x below; then the
+    valve commands (with the ±``u_max`` limits dotted) and the chamber pressures, the two
+    things a saturation or a stick-slip verdict rests on.
 
-    References solid, responses dashed; steady-state windows shaded.
+    References solid, responses dashed; steady-state windows shaded. A log without
+    pressures (a rig's, whose back-end gives no true states) leaves that panel empty.
     """
     t = result.t
     e_f, e_x = result.errors()
-    fig = new_figure(10.0, 6.2)
-    axs = fig.subplots(2, 2, sharex=True)
+    fig = new_figure(10.0, 8.8, top=0.93, bottom=0.06)
+    axs = fig.subplots(3, 2, sharex=True)
     c = _color(controller)
     ax = axs[0, 0]
     ax.plot(t, result["F_ref"], color=REF_COLOR, lw=1.2, label="F_ref")
@@ -127,11 +131,29 @@ def run_figure(
     ax = axs[1, 0]
     _shade(ax, steady)
     ax.plot(t, e_f, color=c, lw=1.0, ls=els)
-    style_axes(ax, "e_f = F_ref - F [N]", "force error", "time t [s]")
+    style_axes(ax, "e_f = F_ref - F [N]", "force error")
     ax = axs[1, 1]
     _shade(ax, steady)
     ax.plot(t, 1e3 * e_x, color=c, lw=1.0, ls=els)
-    style_axes(ax, "e_x = x_ref - x [mm]", "position error", "time t [s]")
+    style_axes(ax, "e_x = x_ref - x [mm]", "position error")
+    ax = axs[2, 0]
+    ax.plot(t, result["u_a"], color="#1b9e77", lw=0.8, label="u_a")
+    ax.plot(t, result["u_b"], color="#7570b3", lw=0.8, label="u_b")
+    if u_max is not None:
+        for lim in (-u_max, u_max):
+            ax.axhline(lim, color="#b3261e", lw=0.9, ls=":")
+    style_axes(ax, "valve command [V]", "valve commands" + (
+        f" (±{u_max:g} V dotted)" if u_max is not None else ""), "time t [s]")  # fmt: skip
+    ax.legend(loc="best", fontsize=8, frameon=False, ncol=2)
+    ax = axs[2, 1]
+    for name, col, pls in (("P_a1", "#1b9e77", "-"), ("P_a2", "#1b9e77", "--"),
+                           ("P_b1", "#7570b3", "-"), ("P_b2", "#7570b3", "--")):  # fmt: skip
+        P = result[name]
+        if np.isfinite(P).any():
+            ax.plot(t, 1e-5 * P, color=col, lw=0.8, ls=pls, label=name)
+    style_axes(ax, "pressure [bar abs]", "chamber pressures", "time t [s]")
+    if ax.lines:
+        ax.legend(loc="best", fontsize=8, frameon=False, ncol=2)
     fig.suptitle(f"{title} — {LABELS.get(controller, controller)}", fontsize=11)
     return fig
 

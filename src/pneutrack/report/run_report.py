@@ -57,7 +57,8 @@ def _draw(run: RunDir, s: RunReport, svg: bool = False) -> str:
     title = s.title
     if s.partial:
         title += f" — {_state(s)}, {s.duration_recorded:.3f} of {s.duration_planned:.3f} s"
-    fig = fg.run_figure(run.result, title=title, controller=s.controller, steady=s.steady_kept)
+    fig = fg.run_figure(run.result, title=title, controller=s.controller, steady=s.steady_kept,
+                        u_max=s.u_max)  # fmt: skip
     if s.trip is not None and s.trip.t is not None:
         for ax in fig.axes:
             ax.axvline(float(s.trip.t), color="#b3261e", ls=":", lw=1.2)

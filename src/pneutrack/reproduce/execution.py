@@ -193,12 +193,14 @@ def execute(
     )
     write_json(d / "metrics.json", record.to_dict())
     if figures:
-        run_figure(result, record, d, svg)
+        run_figure(result, record, d, svg, rig.valve.u_max)
     responses = step_responses(result, record.metrics.steps)
     return RunOutcome(spec, record, str(d), time.perf_counter() - t0, result, responses)
 
 
-def run_figure(result: SimResult, record: RunRecord, d: Path, svg: bool = False) -> None:
+def run_figure(
+    result: SimResult, record: RunRecord, d: Path, svg: bool = False, u_max: float | None = None
+) -> None:
     """The run's figure, ``d/figure.png`` (and ``.svg`` with ``svg``)."""
     from pneutrack.report import figures as fg
 
@@ -207,6 +209,7 @@ def run_figure(result: SimResult, record: RunRecord, d: Path, svg: bool = False)
         title=record.title,
         controller=record.controller,
         steady=record.metrics.steady_windows,
+        u_max=u_max,
     )
     fg.save(fig, d / "figure", svg=svg)
 

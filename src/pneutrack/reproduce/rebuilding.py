@@ -112,11 +112,13 @@ def _load_run(s: _Stored, status: str, figures: bool, svg: bool = False) -> _Loa
     t0 = time.perf_counter()
     res = read_log_csv(s.dir / "log.csv", meta={"status": status}, require=LOG_REQUIRED)
     record = s.record
-    if record is None:
-        record = record_of(res, s.spec, load_rig(s.dir / "rig.toml"))
-        write_json(s.dir / "metrics.json", record.to_dict())
-    if figures:
-        run_figure(res, record, s.dir, svg)
+    if record is None or figures:
+        rig = load_rig(s.dir / "rig.toml")
+        if record is None:
+            record = record_of(res, s.spec, rig)
+            write_json(s.dir / "metrics.json", record.to_dict())
+        if figures:
+            run_figure(res, record, s.dir, svg, rig.valve.u_max)
     resp = step_responses(res, record.metrics.steps)
     return _Loaded(record, res if figures else None, resp, time.perf_counter() - t0)
 
