@@ -322,3 +322,15 @@ def test_a_directory_without_a_run_is_written_without_force(tmp_path: Path) -> N
     (out / "notes.txt").write_text("mine\n")
     assert main(["simulate", *RUN[1:], "--out", str(out)]) == 0
     assert (out / "notes.txt").read_text() == "mine\n" and (out / "log.csv").is_file()
+
+
+def test_scenarios_lists_every_builtin_one_line_each(capsys: pytest.CaptureFixture[str]) -> None:
+    from pneutrack.scenarios import BUILTIN, load_scenario
+
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines] == list(BUILTIN)
+    for ln, name in zip(lines, BUILTIN, strict=True):
+        assert ln.endswith(load_scenario(name).description)
+    assert main(["scenarios", "--names"]) == 0
+    assert capsys.readouterr().out.split() == list(BUILTIN)

@@ -32,6 +32,7 @@ COMMANDS = (
     "rig_server",
     "rig",
     "identify",
+    "scenarios",
 )
 
 
