@@ -72,13 +72,30 @@ def test_html_is_self_contained(tree: Path) -> None:
     html = (tree / "report.html").read_text(encoding="utf-8")
     assert '<meta name="viewport"' in html
     assert "Content-Security-Policy" in html and "default-src 'none'" in html
-    # No attribute points anywhere but an inline data: URI or an in-page anchor.
-    refs = re.findall(r"""(?:src|href)\s*=\s*["']([^"']*)["']""", html)
-    assert refs and all(r.startswith("data:image/png;base64,") or r.startswith("#") for r in refs)
+    # Every image is an inline data: URI; every link an in-page anchor or a run's own figure
+    # in the tree (a link, never fetched: the page needs none of them).
+    srcs = re.findall(r"""src\s*=\s*["']([^"']*)["']""", html)
+    assert srcs and all(r.startswith("data:image/png;base64,") for r in srcs)
+    hrefs = re.findall(r"""href\s*=\s*["']([^"']*)["']""", html)
+    runs = {str(p.relative_to(tree)) for p in tree.glob("*/*/figure.png")}
+    assert {h for h in hrefs if not h.startswith("#")} == runs
     assert not re.search(r"https?://", html)
     assert "url(" not in html and "@import" not in html
-    n_png = len(list(tree.glob("*/overlay.png"))) + len(list(tree.glob("*/*/figure.png"))) + 3
-    assert html.count("<img ") == n_png
+    assert html.count("<img ") == len(list(tree.glob("*/overlay.png"))) + 3
+
+
+def test_the_table_of_contents_resolves_and_the_page_stays_small(tree: Path) -> None:
+    html = (tree / "report.html").read_text(encoding="utf-8")
+    ids = set(re.findall(r"""\bid\s*=\s*["']([^"']+)["']""", html))
+    toc = re.search(r'<nav id="toc">(.*?)</nav>', html, re.S)
+    assert toc is not None
+    anchors = re.findall(r'href="#([^"]+)"', toc.group(1))
+    assert len(anchors) >= 6 and set(anchors) <= ids
+    assert {"claims", "metrics", "figures", "sc-fig7a", "sc-fig10a"} <= set(anchors)
+    assert "pneutrack " in html.split("<nav", 1)[0]  # provenance above the contents
+    # Palette PNGs and linked per-run figures: this 2-scenario tree in a small fraction of
+    # the 2 MB that the whole reproduction must stay under (measured there separately).
+    assert (tree / "report.html").stat().st_size < 600_000
 
 
 def test_markdown_summary_has_tables_in_mm_and_n(tree: Path) -> None:

@@ -170,7 +170,8 @@ def overlay_figure(
     steady-state offsets are otherwise invisible beside the step transients.
     """
     rows = 3 if steady else 2
-    ncol = 4 if len(results) > 3 else len(results) + 1  # legend: the reference, then each
+    ncol = 3 if len(results) > 3 else len(results) + 1  # legend: the reference, then each
+    # (three a line: four clipped the long label of the row beyond the paper at 10 in)
     lines = -(-(len(results) + 1) // ncol)
     base = 3.0 * rows + 0.6
     height = base + 0.25 * (lines - 1)  # inches: a second legend line adds a quarter inch
@@ -346,13 +347,31 @@ def decoupling_figure(
     return fig
 
 
+PNG_COLORS = 64
+"""Colours of the palette PNGs: line plots in a few colours, antialiased, need no more
+(a fourth of the RGBA PNG's bytes, measured on a reproduction's 57 figures)."""
+
+
+def _palette_png(rgba_png: bytes) -> bytes:
+    """``rgba_png`` as an optimized palette PNG of :data:`PNG_COLORS` colours (Pillow, which
+    matplotlib itself depends on)."""
+    from PIL import Image
+
+    with Image.open(io.BytesIO(rgba_png)) as im:
+        pal = im.convert("RGB").quantize(colors=PNG_COLORS, method=Image.Quantize.FASTOCTREE)
+    buf = io.BytesIO()
+    pal.save(buf, format="PNG", optimize=True)
+    return buf.getvalue()
+
+
 def render(fig: Figure, formats: Sequence[str] = ("png", "svg")) -> dict[str, bytes]:
-    """The bytes of ``fig`` in each of ``formats``: ``{"png": ..., "svg": ...}``."""
+    """The bytes of ``fig`` in each of ``formats``: ``{"png": ..., "svg": ...}``; the PNG
+    is a palette image (:func:`_palette_png`)."""
     out: dict[str, bytes] = {}
     for fmt in formats:
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=_DPI, metadata={"Date": None} if fmt == "svg" else None)
-        out[fmt] = buf.getvalue()
+        out[fmt] = _palette_png(buf.getvalue()) if fmt == "png" else buf.getvalue()
     return out
 
 

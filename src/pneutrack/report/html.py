@@ -15,6 +15,7 @@ import html
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from pneutrack import __version__
 from pneutrack.report.beyond import NOT_IN_VERDICT, beyond_lines
 from pneutrack.report.markdown import (
     HEADER,
@@ -142,12 +143,26 @@ def render_html(summary: ReproduceSummary, out: str | Path) -> str:
     for c in summary.claims:
         counts[c.verdict] = counts.get(c.verdict, 0) + 1
     tally = ", ".join(f"{n} {v}" for v, n in counts.items())
+    rf = summary.rig
+    seen: dict[str, RunRecord] = {}
+    for r in runs:
+        seen.setdefault(r.name, r)
+    toc = [("claims", "The paper's claims"), ("metrics", "Metrics")]
+    toc += [("interaction", "Interaction")] if summary.interaction else []
+    toc += [("invariance", "Transient invariance")] if summary.transient_invariance else []
+    toc += [("figures", "Scenarios"), ("design", "Controllers and decoupling")]
+    scen_links = " · ".join(f'<a href="#sc-{_e(n)}">{_e(n)}</a>' for n in seen)
+    nav = "".join(f'<li><a href="#{a}">{_e(t)}</a></li>' for a, t in toc)
     parts = [
         "<h1>Simultaneous position and force tracking: reproduction of Figs. 7–10</h1>",
-        f'<p class="muted">Plant <b>{_e(plant)}</b>. Errors e = reference − true output, in mm '
-        "and N. Steady statistics over each scenario's steady-state windows (shaded in the "
-        "figures); settling within a 2 % band of the step height. Claims: "
+        f'<p class="muted">pneutrack {_e(__version__)}. Plant <b>{_e(plant)}</b>; friction '
+        f"F_c {rf.F_c:g} N, F_s {rf.F_s:g} N, B {rf.B:g} N·s/m; valve commands within "
+        f"±{rf.u_max:g} V; A/D counts {1e3 * rf.lsb_x:.3g} mm and {rf.lsb_F:.3g} N "
+        "(each run's rig.toml and manifest.json hold the rest). Errors e = reference − true "
+        "output, in mm and N. Steady statistics over each scenario's steady-state windows "
+        "(shaded in the figures); settling within a 2 % band of the step height. Claims: "
         f"{_e(tally)}.</p>",
+        f'<nav id="toc"><ul>{nav}</ul><p class="muted">Scenarios: {scen_links}</p></nav>',
         *(
             [f'<p class="beyond">{_e(beyond_note(markdown=False))}</p>']
             if any(r.controller == BEYOND for r in runs)
@@ -175,9 +190,6 @@ def render_html(summary: ReproduceSummary, out: str | Path) -> str:
             table(INVARIANCE_HEADER, invariance_rows(summary)),
         ]
     parts.append('<h2 id="figures">Scenarios</h2>')
-    seen: dict[str, RunRecord] = {}
-    for r in runs:
-        seen.setdefault(r.name, r)
     for name, first in seen.items():
         fig = first.scenario.paper.figure or first.group
         parts.append(f'<h3 id="sc-{_e(name)}">{_e(name)} <span class="muted">{_e(fig)}</span></h3>')
@@ -186,18 +198,19 @@ def render_html(summary: ReproduceSummary, out: str | Path) -> str:
                  "References solid, responses dashed; bottom row: errors in the steady-state "
                  "windows.")
         )  # fmt: skip
+        # Each run's own figure (with its valve commands and pressures) stays a file of the
+        # tree, linked: embedded, the 42 of a reproduction tripled the page's size.
         per = [r for r in runs if r.name == name]
-        inner = "".join(
-            _img(
-                out / name / r.controller / "figure.png",
-                f"{name} {row_label(r.controller)}",
-                f"{name} — {row_label(r.controller)}",
-            )
+        links = " · ".join(
+            f'<a href="{_e(name)}/{_e(r.controller)}/figure.png">{_e(row_label(r.controller))}</a>'
             for r in per
+            if (out / name / r.controller / "figure.png").exists()
         )
-        parts.append(
-            f"<details><summary>Per-controller figures ({len(per)})</summary>{inner}</details>"
-        )
+        if links:
+            parts.append(
+                '<p class="muted">Each run alone, with its valve commands against the limits '
+                f"and its chamber pressures (a figure in the run's directory): {links}</p>"
+            )
     parts += [
         '<h2 id="design">Controllers and decoupling with the linear model</h2>',
         _img(out / "figures" / "decoupling.png", "closed loops with H(s)",
