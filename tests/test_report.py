@@ -160,3 +160,21 @@ def test_report_numbers_match_metrics(tree: Path) -> None:
     md = (tree / "summary.md").read_text(encoding="utf-8")
     assert f"{1e3 * m['whole']['e_x']['rms']:.3f}" in md
     assert np.isfinite(m["whole"]["e_f"]["rms"])
+
+
+def test_the_classical_margins_match_python_control() -> None:
+    """Read off a sampled loop as the robustness figure marks them, against
+    control.margin on L(s) = 4 / (s + 1)^3 (GM 6.02 dB at sqrt(3), PM 27.1 deg)."""
+    import control
+
+    from pneutrack.report.figures import classical_margins
+
+    L = control.tf([4.0], [1.0, 3.0, 3.0, 1.0])
+    w = np.logspace(-2, 2, 4000)
+    gm_db, w180, pm, wc = classical_margins(w, L(1j * w))
+    gm, pm_ref, w180_ref, wc_ref = control.margin(L)
+    assert gm_db == pytest.approx(20 * np.log10(gm), abs=0.02)
+    assert pm == pytest.approx(pm_ref, abs=0.05)
+    assert w180 == pytest.approx(w180_ref, rel=2e-3) and wc == pytest.approx(wc_ref, rel=2e-3)
+    # A loop that never reaches 0 dB or -180 deg: no margins to mark.
+    assert classical_margins(w, 0.1 / (1j * w + 1.0)) == (None, None, None, None)

@@ -41,6 +41,7 @@ __all__ = [
     "overlay_figure",
     "controller_figure",
     "robustness_figure",
+    "classical_margins",
     "decoupling_figure",
     "render",
     "save",
@@ -215,8 +216,40 @@ def overlay_figure(
     return fig
 
 
+def _db(h: np.ndarray) -> np.ndarray:
+    """20 log10 |h| [dB], an exact zero (a decoupled channel) at the floor."""
+    return np.asarray(20.0 * np.log10(np.maximum(np.abs(h), _OFF_DIAGONAL_FLOOR)), dtype=float)
+
+
 def _mag_plot(ax: Axes, w: np.ndarray, h: np.ndarray, **kw: Any) -> None:
-    ax.loglog(w, np.maximum(np.abs(h), _OFF_DIAGONAL_FLOOR), **kw)
+    ax.semilogx(w, _db(h), **kw)
+
+
+def classical_margins(omega: np.ndarray, loop: np.ndarray) -> tuple[float | None, ...]:
+    """Gain margin [dB] at the first phase crossover of -180 deg, and phase margin [deg] at
+    the first gain crossover of 0 dB, with their frequencies, from a sampled loop ``l(jw)``
+    (linear interpolation between samples): ``(gm_db, w_180, pm_deg, w_c)``, None where the
+    loop does not cross in the band."""
+    mag = _db(loop)
+    ph = np.degrees(np.unwrap(np.angle(loop)))
+    gm = w180 = pm = wc = None
+    down = np.flatnonzero((mag[:-1] >= 0.0) & (mag[1:] < 0.0))
+    if down.size:
+        k = int(down[0])
+        f = mag[k] / (mag[k] - mag[k + 1])
+        wc = float(np.exp(np.log(omega[k]) + f * np.log(omega[k + 1] / omega[k])))
+        pm = float(180.0 + ph[k] + f * (ph[k + 1] - ph[k]))
+        pm = (pm + 180.0) % 360.0 - 180.0
+    rel = (ph + 180.0) % 360.0  # 0 (mod 360) at a crossing of -180 deg
+    cross = np.flatnonzero(np.abs(np.diff(rel)) > 180.0)  # wrapped through 0
+    if cross.size:
+        k = int(cross[0])
+        phi = ph[k : k + 2] + 180.0
+        target = 360.0 * round(float(phi.mean()) / 360.0)
+        f = float((phi[0] - target) / (phi[0] - phi[1]))
+        w180 = float(np.exp(np.log(omega[k]) + f * np.log(omega[k + 1] / omega[k])))
+        gm = float(-(mag[k] + f * (mag[k + 1] - mag[k])))
+    return gm, w180, pm, wc
 
 
 def controller_figure(responses: Sequence[FrequencyResponse]) -> Figure:
@@ -236,8 +269,9 @@ def controller_figure(responses: Sequence[FrequencyResponse]) -> Figure:
     for i in range(2):
         for j in range(2):
             style_axes(
-                axs[i, j], f"|{outs[i]} / {ins[j]}| [{units[i][j]}]", f"{outs[i]} from {ins[j]}"
-            )
+                axs[i, j], f"|{outs[i]} / {ins[j]}| [dB re 1 {units[i][j]}]",
+                f"{outs[i]} from {ins[j]}",
+            )  # fmt: skip
             if i == 1:
                 axs[i, j].set_xlabel("angular frequency ω [rad/s]")
     axs[0, 0].legend(loc="best", fontsize=8, frameon=False)
@@ -249,34 +283,57 @@ _PLANT_STYLE = {"H": ("-", "H(s), Eq. 11"), "rig": (":", "virtual rig, linearize
 
 
 def robustness_figure(responses: Sequence[LoopResponse]) -> Figure:
-    """Bode magnitude and phase of each channel's loop (broken at u_i, the other closed) and
-    the singular values of S_in and T_in, for each controller and plant (H(s) solid, the
-    virtual rig's linearization dotted)."""
+    """Bode magnitude [dB] and phase of each channel's loop (broken at u_i, the other closed)
+    with the classical margins of H(s)'s loops marked and listed, and the singular values
+    of S_in and T_in [dB], for each controller and plant (H(s) solid, the virtual rig's
+    linearization dotted)."""
     fig = new_figure(10.0, 7.2, top=0.91)
     axs = fig.subplots(2, 2, sharex=True)
+    margins: list[str] = []
     for lr in responses:
         ls, pl = _PLANT_STYLE.get(lr.plant, ("--", lr.plant))
         c = _color(lr.controller)
         label = f"{LABELS.get(lr.controller, lr.controller)}, {pl}"
         for i, lw in ((0, 1.5), (1, 0.9)):
             lab = label if i == 0 else None
-            axs[0, 0].loglog(lr.omega, np.abs(lr.loop[:, i]), ls=ls, color=c, lw=lw, label=lab)
+            axs[0, 0].semilogx(lr.omega, _db(lr.loop[:, i]), ls=ls, color=c, lw=lw, label=lab)
             axs[1, 0].semilogx(
                 lr.omega, np.degrees(np.unwrap(np.angle(lr.loop[:, i]))), ls=ls, color=c, lw=lw
             )
-        axs[0, 1].loglog(lr.omega, lr.sigma_S[:, 0], ls=ls, color=c, lw=1.5)
-        axs[0, 1].loglog(lr.omega, lr.sigma_S[:, 1], ls=ls, color=c, lw=0.7)
-        axs[1, 1].loglog(lr.omega, lr.sigma_T[:, 0], ls=ls, color=c, lw=1.5)
-        axs[1, 1].loglog(lr.omega, lr.sigma_T[:, 1], ls=ls, color=c, lw=0.7)
+        axs[0, 1].semilogx(lr.omega, _db(lr.sigma_S[:, 0]), ls=ls, color=c, lw=1.5)
+        axs[0, 1].semilogx(lr.omega, _db(lr.sigma_S[:, 1]), ls=ls, color=c, lw=0.7)
+        axs[1, 1].semilogx(lr.omega, _db(lr.sigma_T[:, 0]), ls=ls, color=c, lw=1.5)
+        axs[1, 1].semilogx(lr.omega, _db(lr.sigma_T[:, 1]), ls=ls, color=c, lw=0.7)
+        if lr.plant != "H":
+            continue
+        for i, ch in enumerate(("u_a", "u_b")):  # the classical margins, marked on H's loops
+            gm, w180, pm, wc = classical_margins(lr.omega, lr.loop[:, i])
+            if wc is not None and pm is not None:
+                axs[0, 0].plot([wc], [0.0], "o", ms=4, color=c, mfc="white")
+                axs[1, 0].plot([wc], [pm - 180.0], "o", ms=4, color=c, mfc="white")
+            if w180 is not None and gm is not None:
+                axs[0, 0].plot([w180], [-gm], "s", ms=4, color=c, mfc="white")
+                axs[1, 0].plot([w180], [-180.0], "s", ms=4, color=c, mfc="white")
+            margins.append(
+                f"{LABELS.get(lr.controller, lr.controller)}, {ch}: "
+                + (f"PM {pm:.0f}° at {wc:.3g} rad/s" if pm is not None else "no 0 dB crossing")
+                + (f", GM {gm:.1f} dB at {w180:.3g} rad/s" if gm is not None else ", GM ∞")
+            )
     for ax in (axs[0, 0], axs[0, 1], axs[1, 1]):
-        ax.axhline(1.0, color=REF_COLOR, lw=0.6)
+        ax.axhline(0.0, color=REF_COLOR, lw=0.6)
     axs[1, 0].axhline(-180.0, color=REF_COLOR, lw=0.6)
-    style_axes(axs[0, 0], "|l_i|", "loop gain of each channel (thick u_a, thin u_b)")
+    style_axes(axs[0, 0], "|l_i| [dB]", "loop gain of each channel (thick u_a, thin u_b)")
     style_axes(axs[1, 0], "phase of l_i [deg]", xlabel="angular frequency ω [rad/s]")
-    style_axes(axs[0, 1], "σ(S_in)", "sensitivity at the plant input: largest (thick), smallest")
-    style_axes(axs[1, 1], "σ(T_in)", "complementary sensitivity", "angular frequency ω [rad/s]")
-    axs[0, 0].set_ylim(bottom=1e-4)
-    axs[1, 1].set_ylim(bottom=1e-4)
+    style_axes(axs[0, 1], "σ(S_in) [dB]",
+               "sensitivity at the plant input: largest (thick), smallest")  # fmt: skip
+    style_axes(axs[1, 1], "σ(T_in) [dB]", "complementary sensitivity",
+               "angular frequency ω [rad/s]")  # fmt: skip
+    axs[0, 0].set_ylim(bottom=-80.0)
+    axs[1, 1].set_ylim(bottom=-80.0)
+    if margins:
+        axs[1, 0].text(0.01, 0.01, "H(s): ○ gain crossover (PM), □ phase crossover (GM)\n"
+                       + "\n".join(margins), transform=axs[1, 0].transAxes, fontsize=6,
+                       va="bottom", ha="left", color=REF_COLOR)  # fmt: skip
     axs[0, 0].legend(loc="lower left", fontsize=7, frameon=False)
     fig.suptitle(
         "Loops broken at the plant input, u = -K y (pneutrack design; docs/robustness.md)",
@@ -320,15 +377,15 @@ def decoupling_figure(
                 axs[i, i], w, ref[:, i], color="black", lw=1.0, ls=ls, label=lab, zorder=5 + k
             )
     titles = (
-        ("|F / F_ref| [-]", "|F / x_ref| [N/mm]"),
-        ("|x / F_ref| [mm/N]", "|x / x_ref| [-]"),
+        ("|F / F_ref| [dB]", "|F / x_ref| [dB re 1 N/mm]"),
+        ("|x / F_ref| [dB re 1 mm/N]", "|x / x_ref| [dB]"),
     )
     names = (
         ("force tracking", "interaction: F from x_ref"),
         ("interaction: x from F_ref", "position tracking"),
     )
     for i in range(2):
-        axs[i, i].set_ylim(1e-4, 5.0)
+        axs[i, i].set_ylim(-80.0, 14.0)
     for i in range(2):
         for j in range(2):
             style_axes(axs[i, j], titles[i][j], names[i][j])
