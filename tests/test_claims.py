@@ -379,3 +379,35 @@ def test_step_heights_in_the_prose_are_the_scenarios_own(rig: RigParams) -> None
         )
     c = {c.id: c for c in evaluate_claims(_summary(rig, small))}["proposed-transient-invariant"]
     assert "the ±250 N / ±0.02 m steps ask for 5 V and 8 V unsaturated" in c.explanation
+
+
+def test_the_mean_e_x_verdict_does_not_flip_with_the_steady_window(
+    rig: RigParams, rig_plant: Plant
+) -> None:
+    """Fig. 8's mean e_x hinged on 0.076 mm against a limit of 0.073 mm, and flipped with
+    shifted windows: for a limit cycle of about +-1.6 mm the mean's standard error is far
+    larger. With its interval the verdict is the same for every shift of -0.2 .. +0.2 s
+    (measured: indeterminate, 0.076 +- 1.1 mm at the paper's windows)."""
+    from pneutrack.report.claims import mean_interval
+    from pneutrack.report.summary import RigFigures
+
+    results = {}
+    for name in ("fig8a", "fig8b"):
+        sc = load_scenario(name, rig)
+        results[name] = (sc, simulate(rig_plant, build_controller(rig, "proposed"),
+                                      sc.references(rig), seed=0))  # fmt: skip
+    verdicts = set()
+    for shift in (-0.2, -0.1, 0.0, 0.1, 0.2):
+        runs = []
+        for name, (sc, res) in results.items():
+            steady = tuple((a + shift, min(b + shift, sc.duration)) for a, b in sc.steady)
+            m = run_metrics(res, steps=sc.steps, steady=steady, scenario=name,
+                            controller="proposed", plant="rig", u_max=rig.valve.u_max)  # fmt: skip
+            runs.append(RunRecord(m, sc))
+        claims = evaluate_claims(ReproduceSummary(runs=tuple(runs), rig=RigFigures.of(rig)))
+        c = {c.id: c for c in claims}["fig8-mean-e_x"]
+        verdicts.add(c.verdict)
+        mean, se = mean_interval([r.metrics for r in runs], "e_x")
+        assert mean is not None and se > abs(mean)  # the cycle dwarfs the mean
+    assert len(verdicts) == 1, verdicts
+    assert verdicts == {"indeterminate"}

@@ -321,10 +321,13 @@ def test_end_to_end_reproduce_pins_the_verdicts(tmp_path: Path) -> None:
     summary = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
     v = {c["id"]: c for c in summary["claims"]}
     # What the virtual rig supports ...
-    agree = ("p-interaction", "p-vibration", "p-transient-changes", "fig8-mean-e_f",
-             "fig8-std-e_f", "smaller-sine-sine")  # fmt: skip
+    agree = ("p-interaction", "p-vibration", "p-transient-changes", "fig8-std-e_f",
+             "smaller-sine-sine")  # fmt: skip
     for cid in agree:
         assert v[cid]["verdict"] == "agrees", cid
+    # ... what it cannot tell: both means lie within two standard errors of the limit ...
+    for cid in ("fig8-mean-e_x", "fig8-mean-e_f"):
+        assert v[cid]["verdict"] == "indeterminate", cid
     # ... and what it does not, each with its measured reason.
     assert v["fig8-std-e_x"]["verdict"] == "disagrees"
     assert "limit cycle" in v["fig8-std-e_x"]["explanation"]

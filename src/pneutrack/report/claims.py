@@ -15,15 +15,19 @@ controller on the scenario its ``compare_with`` names; the interaction and diagn
 are found by their group and variant and named by the scenario they were derived from.
 Step heights quoted in the prose are the scenarios' own.
 
-Verdicts: ``agrees``, ``partly`` (some of the compared cases agree), ``disagrees``, or
-``not assessed`` (the runs needed are not in the set, or one of them diverged: a run that
-did not reach its end feeds no verdict and no explanation, and the claim names it).
+Verdicts: ``agrees``, ``partly`` (some of the compared cases agree), ``disagrees``,
+``indeterminate`` (a mean whose interval of two standard errors spans the limit: the data
+cannot say), or ``not assessed`` (the runs needed are not in the set, or one of them
+diverged: a run that did not reach its end feeds no verdict and no explanation, and the
+claim names it).
 
 Thresholds (documented choices, not tuned to the results)
 ---------------------------------------------------------
 PAPER_FACTOR = 3
     A reported number is matched when the simulated one lies within a factor 3 of it;
-    for means, which are zero up to noise, when ``|mean| <= max(3 |paper|, 1 A/D count)``.
+    for means, which are zero up to noise, when ``|mean| <= max(3 |paper|, 1 A/D count)``,
+    judged with the mean's interval of two standard errors (:func:`mean_interval`): below
+    the limit agrees, above disagrees, across it indeterminate.
 MUCH_SMALLER = 0.5
     "Much smaller" errors: the proposed controller's RMS error at most half the P
     controller's, on the same references.
@@ -47,7 +51,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from pneutrack.metrics import ErrorKey
+from pneutrack.metrics import ErrorKey, RunMetrics
 from pneutrack.report.evidence import (
     Fmt,
     RunIndex,
@@ -116,6 +120,33 @@ def _diverged(cid: str, figure: str, claim: str, measure: str, bad: Sequence[Run
     )  # fmt: skip
 
 
+def mean_interval(runs: Sequence[RunMetrics], key: ErrorKey) -> tuple[float | None, float]:
+    """The pooled steady mean of ``key`` over ``runs`` and its standard error.
+
+    The samples of a steady window are not independent: a limit cycle repeats, and one
+    cycle is one independent look at the mean. Each run's window counts as
+    ``max(1, f T)`` independent cycles (f its zero-crossing frequency, T its steady
+    duration), or as its samples where no frequency was measured; its standard error is
+    ``std / sqrt(cycles)``, and the pooled mean's is that of the sample-weighted mean.
+    """
+    W = sum(m.steady.of(key).n for m in runs)
+    if W == 0:
+        return None, math.inf
+    mean = 0.0
+    var = 0.0
+    for m in runs:
+        st = m.steady.of(key)
+        if st.n == 0 or st.mean is None or st.std is None:
+            continue
+        T = sum(b - a for a, b in m.steady_windows)
+        f = m.vibration.of(key).freq_hz
+        cycles = max(1.0, f * T) if f else float(st.n)
+        w = st.n / W
+        mean += w * st.mean
+        var += (w * st.std) ** 2 / cycles
+    return mean, math.sqrt(var)
+
+
 def _match(sim: float | None, paper: float, floor: float, is_mean: bool) -> bool:
     if sim is None:
         return False
@@ -152,9 +183,25 @@ def _fig8_numbers(R: RunIndex) -> list[Claim]:
         for stat in ("mean", "std"):
             paper = PAPER[f"{stat}_{key}"]
             value, whole = getattr(st, stat), getattr(wh, stat)
-            ok = _match(value, paper, lsb, stat == "mean")
+            matched = _match(value, paper, lsb, stat == "mean")
+            verdict: Verdict = "agrees" if matched else "disagrees"
+            shown = unit_fmt(value, 3)
+            if stat == "mean" and value is not None:
+                _, se = mean_interval(runs, key)
+                limit = max(PAPER_FACTOR * abs(paper), lsb)
+                lo, hi = abs(value) - 2.0 * se, abs(value) + 2.0 * se
+                verdict = "agrees" if hi <= limit else ("disagrees" if lo > limit else (
+                    "indeterminate"))  # fmt: skip
+                shown += (
+                    f" ± {unit_fmt(2.0 * se, 3)} (two standard errors; limit {unit_fmt(limit, 3)})"
+                )
             expl = ""
-            if not ok:
+            if verdict == "indeterminate":
+                expl = (
+                    "the interval of two standard errors spans the limit: the steady "
+                    "windows hold too few independent cycles of the error to tell"
+                )
+            elif verdict != "agrees":
                 expl = vibration_explanation(R, names) if key == "e_x" or stat == "std" else ""
                 if not expl:
                     expl = transient_explanation(R, names)
@@ -165,14 +212,15 @@ def _fig8_numbers(R: RunIndex) -> list[Claim]:
                     f"{claim_base}{stat} of {key} is {unit_fmt(paper, 3)}",
                     measure_base
                     + (
-                        f" or below {PAPER_FACTOR:g}x|paper| / one A/D count"
+                        f" or below {PAPER_FACTOR:g}x|paper| / one A/D count, with the "
+                        "mean's standard error from the number of independent cycles"
                         if stat == "mean"
                         else ""
                     ),
-                    "agrees" if ok else "disagrees",
+                    verdict,
                     [
                         ("paper", unit_fmt(paper, 3)),
-                        ("simulated, steady windows", unit_fmt(value, 3)),
+                        ("simulated, steady windows", shown),
                         ("simulated, whole runs", unit_fmt(whole, 3)),
                     ],
                     expl,

@@ -51,9 +51,9 @@ th { background: #f6f6f6; position: sticky; top: 0; } td:nth-child(-n+2), th:nth
 .claim { border: 1px solid var(--line); border-left: 6px solid var(--muted); border-radius: 6px;
          padding: 8px 14px; margin: 14px 0; }
 .claim.agrees { border-left-color: var(--ok); } .claim.disagrees { border-left-color: var(--bad); }
-.claim.partly { border-left-color: var(--part); }
+.claim.partly, .claim.indeterminate { border-left-color: var(--part); }
 .verdict { font-weight: 600; } .agrees .verdict { color: var(--ok); } .disagrees .verdict { color: var(--bad); }
-.partly .verdict { color: var(--part); }
+.partly .verdict, .indeterminate .verdict { color: var(--part); }
 details { margin: 10px 0; } summary { cursor: pointer; font-weight: 600; }
 @media (max-width: 600px) { body { font-size: 15px; padding: 0 10px 32px; } h1 { font-size: 1.3rem; } }
 """  # noqa: E501

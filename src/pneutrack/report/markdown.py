@@ -31,6 +31,7 @@ VERDICT_MARK = {
     "agrees": "✔ agrees",
     "partly": "◐ partly",
     "disagrees": "✘ disagrees",
+    "indeterminate": "? indeterminate",
     "not assessed": "– not assessed",
 }
 

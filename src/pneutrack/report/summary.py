@@ -61,8 +61,8 @@ __all__ = [
     "is_beyond",
 ]
 
-Verdict = Literal["agrees", "partly", "disagrees", "not assessed"]
-VERDICTS: tuple[Verdict, ...] = ("agrees", "partly", "disagrees", "not assessed")
+Verdict = Literal["agrees", "partly", "disagrees", "indeterminate", "not assessed"]
+VERDICTS: tuple[Verdict, ...] = ("agrees", "partly", "disagrees", "indeterminate", "not assessed")
 
 Group = Literal["paper", "interaction", "diagnostic"]
 """How a reproduction made a run: a paper scenario, an interaction half, a diagnostic."""
