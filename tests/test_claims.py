@@ -270,10 +270,24 @@ def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
         for s in plan(RigParams(), scenarios=["fig7a", "fig8a"], duration=1.5)
     }
     summary = ReproduceSummary.from_dict(data, scenarios.__getitem__)
-    assert summary.to_dict() == data
+    # The one addition since: the valve demand of the paper's step pair (None here).
+    pair_keys = ("pair_F", "pair_x", "u_a_pair", "u_b_pair")
+    written = summary.to_dict()
+    for lin in written["linear"].values():  # type: ignore[union-attr]
+        assert all(lin.pop(k) is None for k in pair_keys)  # type: ignore[union-attr]
+    assert written == data
     fixed = {"smaller-step/sine": "smaller-step-sine", "smaller-sine/sine": "smaller-sine-sine"}
     stored = [replace(c, id=fixed.get(c.id, c.id)) for c in summary.claims]
-    assert list(evaluate_claims(summary)) == stored
+    judged = list(evaluate_claims(summary))
+    # The explanations that quote the valve demand now say it is each step's alone (this
+    # file holds no demand of the pair taken at once); everything else is as stored.
+    reworded = {"p-large-errors", "smaller-steps"}
+    assert [replace(c, explanation="") if c.id in reworded else c for c in judged] == [
+        replace(c, explanation="") if c.id in reworded else c for c in stored
+    ]
+    for c in judged:
+        if c.id in reworded:
+            assert "for the force step alone" in c.explanation, c.id
 
 
 # ------------------------------------------------------------ synthetic summaries
@@ -371,14 +385,34 @@ def test_step_heights_in_the_prose_are_the_scenarios_own(rig: RigParams) -> None
     says so, and the unsaturated commands scale with them."""
     base = {n: load_scenario(n) for n in SCENARIOS}
     c = {c.id: c for c in evaluate_claims(_summary(rig, base))}["proposed-transient-invariant"]
-    assert "the ±500 N / ±0.05 m steps ask for 10 V and 20 V unsaturated" in c.explanation
+    assert ("the ±500 N / ±0.05 m steps ask for 10.0 V on u_a for the force step alone and "
+            "20.0 V on u_b for the position step alone") in c.explanation  # fmt: skip
     small = dict(base)
     for n, sign in (("fig8a", 1.0), ("fig8b", -1.0)):
         small[n] = replace(
             base[n], steps=(Step(0.5, "F", sign * 250.0), Step(0.5, "x", sign * 0.02))
         )
     c = {c.id: c for c in evaluate_claims(_summary(rig, small))}["proposed-transient-invariant"]
-    assert "the ±250 N / ±0.02 m steps ask for 5 V and 8 V unsaturated" in c.explanation
+    assert ("the ±250 N / ±0.02 m steps ask for 5.0 V on u_a for the force step alone and "
+            "8.0 V on u_b for the position step alone") in c.explanation  # fmt: skip
+
+
+def test_the_valve_demand_of_the_paper_steps_is_that_of_both_at_once(rig: RigParams) -> None:
+    """The linear loop's demand for the paper's simultaneous steps sums the two responses in
+    time: for the proposed controller 8.2 V on u_a and 46.6 V on u_b, not the 13.3 V and
+    28.6 V that each step alone asks (the cross terms add 18.0 V and 21.1 V)."""
+    from pneutrack.report.evidence import demand_text
+
+    lin = linear_summary(design(rig), "proposed", pair=(500.0, 0.05))
+    assert lin.u_a_pair == pytest.approx(8.2, abs=0.05)
+    assert lin.u_b_pair == pytest.approx(46.6, abs=0.05)
+    assert lin.u_a_per_N * 500 == pytest.approx(13.3, abs=0.05)
+    assert lin.u_b_per_m * 0.05 == pytest.approx(28.6, abs=0.05)
+    assert demand_text(lin, -500.0, -0.05).startswith(
+        "8.2 V on u_a and 46.6 V on u_b with both steps at once"
+    )  # a linear loop: the negative pair asks as much
+    assert "alone" in demand_text(lin, 500.0, -0.05)  # another pair: each step's own
+    assert "for the force step alone" in demand_text(lin, 250.0, 0.02)
 
 
 def test_the_mean_e_x_verdict_does_not_flip_with_the_steady_window(

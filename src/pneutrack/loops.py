@@ -315,10 +315,22 @@ def frequency_response(d: Design, name: str, omega: Array) -> FrequencyResponse:
     return FrequencyResponse(name, w, C, T)
 
 
-def linear_summary(d: Design, name: str, horizon: float = 3.0) -> LinearSummary:
-    """Unit-step figures of the continuous loop of H(s) with controller ``name``."""
+def linear_summary(
+    d: Design, name: str, horizon: float = 3.0, pair: tuple[float, float] | None = None
+) -> LinearSummary:
+    """Unit-step figures of the continuous loop of H(s) with controller ``name``; with
+    ``pair`` (F [N], x [m]), the valve demand of those two steps taken at once."""
     Ts = d.rig.timing.Ts
     y = closed_loop(d, name).step(int(round(horizon / Ts)) + 1, Ts)
+    both: dict[str, float | None] = {}
+    if pair is not None:
+        hF, hx = pair
+        both = {
+            "pair_F": float(hF),
+            "pair_x": float(hx),
+            "u_a_pair": float(np.max(np.abs(hF * y[:, 2, 0] + hx * y[:, 2, 1]))),
+            "u_b_pair": float(np.max(np.abs(hF * y[:, 3, 0] + hx * y[:, 3, 1]))),
+        }
     return LinearSummary(
         overshoot_F_pct=100.0 * max(0.0, float(np.max(y[:, 0, 0])) - 1.0),
         overshoot_x_pct=100.0 * max(0.0, float(np.max(y[:, 1, 1])) - 1.0),
@@ -328,6 +340,7 @@ def linear_summary(d: Design, name: str, horizon: float = 3.0) -> LinearSummary:
         u_b_per_m=float(np.max(np.abs(y[:, 3, 1]))),
         u_a_per_m=float(np.max(np.abs(y[:, 2, 1]))),
         u_b_per_N=float(np.max(np.abs(y[:, 3, 0]))),
+        **both,
     )
 
 

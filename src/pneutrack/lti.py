@@ -520,6 +520,12 @@ class LinearSummary(Record):
     u_a_per_m, u_b_per_N : float
         Largest commanded valve voltage per unit step on the *other* channel's reference
         (the cross terms) [V/m], [V/N].
+    pair_F, pair_x : float or None
+        A pair of simultaneous steps (the paper's Figs. 7-8: 500 N and 0.05 m) [N], [m].
+    u_a_pair, u_b_pair : float or None
+        Largest commanded valve voltage for that pair, both references stepping at once,
+        unsaturated [V]: the responses to each step summed over time, not their peaks
+        (which come at different instants).
     """
 
     overshoot_F_pct: float
@@ -530,3 +536,7 @@ class LinearSummary(Record):
     u_b_per_m: float
     u_a_per_m: float
     u_b_per_N: float
+    pair_F: float | None = None
+    pair_x: float | None = None
+    u_a_pair: float | None = None
+    u_b_pair: float | None = None

@@ -55,6 +55,7 @@ from pneutrack.metrics import ErrorKey, RunMetrics
 from pneutrack.report.evidence import (
     Fmt,
     RunIndex,
+    demand_text,
     heights_text,
     mm,
     newton,
@@ -449,9 +450,8 @@ def _invariance(R: RunIndex) -> list[Claim]:
             asks = ""
             if hF and hx:
                 asks = (
-                    f": the {heights_text(hF, 'N')} / {heights_text(hx, 'm')} steps ask for "
-                    f"{lin.u_a_per_N * max(map(abs, hF)):.0f} V and "
-                    f"{lin.u_b_per_m * max(map(abs, hx)):.0f} V unsaturated"
+                    f": unsaturated, the {heights_text(hF, 'N')} / {heights_text(hx, 'm')} "
+                    f"steps ask for {demand_text(lin, hF[0], hx[0])}"
                 )
             expl = (
                 "Shape invariance holds for a linear loop. Here "

@@ -15,6 +15,7 @@ import math
 from collections.abc import Iterable, Sequence
 from typing import Protocol
 
+from pneutrack.lti import LinearSummary
 from pneutrack.metrics import ErrorStats, RunMetrics
 from pneutrack.report.summary import Catalogue, ReproduceSummary, RunRecord
 
@@ -160,8 +161,32 @@ def _overshoots(m: RunMetrics) -> dict[str, float]:
     return out
 
 
+def demand_text(lin: LinearSummary, hF: float, hx: float) -> str:
+    """What the linear loop asks of the valves for steps of ``hF`` [N] and ``hx`` [m] taken
+    at once: the summed responses where they are the pair the summary holds
+    (:attr:`~pneutrack.lti.LinearSummary.u_a_pair`), else each step's own demand, said so."""
+    pF, px, ua, ub = lin.pair_F, lin.pair_x, lin.u_a_pair, lin.u_b_pair
+    same = (
+        pF is not None and px is not None and ua is not None and ub is not None
+        and math.isclose(abs(hF), abs(pF)) and math.isclose(abs(hx), abs(px))
+        and (hF * hx > 0) == (pF * px > 0)  # the same relative sign: the same demand
+    )  # fmt: skip
+    if same:
+        return (
+            f"{ua:.1f} V on u_a and {ub:.1f} V on u_b with both steps at "
+            f"once (alone, the force step asks {lin.u_a_per_N * abs(hF):.1f} V of u_a and the "
+            f"position step {lin.u_b_per_m * abs(hx):.1f} V of u_b; the cross terms are "
+            f"{lin.u_b_per_N * abs(hF):.1f} V on u_b and {lin.u_a_per_m * abs(hx):.1f} V on u_a)"
+        )
+    return (
+        f"{lin.u_a_per_N * abs(hF):.1f} V on u_a for the force step alone and "
+        f"{lin.u_b_per_m * abs(hx):.1f} V on u_b for the position step alone"
+    )
+
+
 def transient_explanation(R: RunIndex, names: Sequence[str]) -> str:
-    """Why the proposed controller's step transients are large: trap 4 and trap 5, measured."""
+    """Why the proposed controller's step transients are large: the type-3 reference model
+    and the valve demand, measured."""
     s = R.s
     lin = s.linear.get("proposed")
     runs = [r for n in names if (r := R.get(n, "proposed")) is not None]
@@ -186,8 +211,8 @@ def transient_explanation(R: RunIndex, names: Sequence[str]) -> str:
     )
     if hF or hx:
         text += (
-            f"Unsaturated, these steps would ask for {lin.u_a_per_N * hF:.1f} V on u_a and "
-            f"{lin.u_b_per_m * hx:.1f} V on u_b; {saturation_text(runs, s.rig.u_max)}, "
+            f"Unsaturated, these steps would ask for {demand_text(lin, hF, hx)}; "
+            f"{saturation_text(runs, s.rig.u_max)}, "
             f"and the controller's integrators wind up. "
         )
     aw = R.diagnostic(names, anti_windup=True)

@@ -70,9 +70,12 @@ def linear_loops(rig: RigParams, controllers: Sequence[str]) -> dict[str, Linear
     """:func:`pneutrack.loops.linear_summary` of each controller, as report records."""
     from pneutrack.design import design
     from pneutrack.loops import linear_summary
+    from pneutrack.scenarios import load_scenario
 
     d = design(rig)
-    return {c: linear_summary(d, c) for c in controllers}
+    fig7a = load_scenario("fig7a", rig)  # the paper's simultaneous steps (Figs. 7-8)
+    pair = (fig7a.step_heights("F")[0], fig7a.step_heights("x")[0])
+    return {c: linear_summary(d, c, pair=pair) for c in controllers}
 
 
 def _interaction(runs: Sequence[RunRecord], controller: str) -> InteractionRecord | None:
