@@ -281,13 +281,13 @@ def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
     judged = list(evaluate_claims(summary))
     # The explanations that quote the valve demand now say it is each step's alone (this
     # file holds no demand of the pair taken at once); everything else is as stored.
-    reworded = {"p-large-errors", "smaller-steps"}
+    reworded = {"p-large-errors", "smaller-steps", "proposed-interaction"}
     assert [replace(c, explanation="") if c.id in reworded else c for c in judged] == [
         replace(c, explanation="") if c.id in reworded else c for c in stored
     ]
     for c in judged:
         if c.id in reworded:
-            assert "for the force step alone" in c.explanation, c.id
+            assert "alone" in c.explanation, c.id
 
 
 # ------------------------------------------------------------ synthetic summaries
@@ -373,10 +373,11 @@ def test_a_diverged_run_feeds_no_verdict_and_is_named(rig: RigParams) -> None:
     for c in claims.values():
         assert "7.77" not in _text(c), c.id
         assert "fig8b:" not in c.explanation, c.id
-    # Claims that use it only as supporting evidence say it was left out.
+    # The interaction claim rests on its own single-channel runs (saturation), not on
+    # Fig. 8's: it quotes neither Fig. 8 run.
     expl = claims["proposed-interaction"].explanation
     assert claims["proposed-interaction"].verdict == "disagrees"
-    assert "fig8a: 2.00 mm peak-to-peak" in expl and "Not used (diverged): fig8b/proposed" in expl
+    assert "fig8" not in expl and "limit" in expl
 
 
 def test_step_heights_in_the_prose_are_the_scenarios_own(rig: RigParams) -> None:

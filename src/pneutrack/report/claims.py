@@ -302,11 +302,24 @@ def _p_interaction(R: RunIndex) -> list[Claim]:
         expl = (
             f"With the linear model the cross terms are zero to round-off "
             f"({lin.x_per_F if lin else nan:.1e} m/N, "
-            f"{lin.F_per_x if lin else nan:.1e} N/m); "
-            "what remains on the rig comes from what the model leaves out (orifice flow, "
-            "friction with stiction, valve dynamics) and from saturation, where the "
-            "non-interaction controller's cancellation no longer holds. "
-            + vibration_explanation(R, R.names(PROPOSED_STEPS))
+            f"{lin.F_per_x if lin else nan:.1e} N/m). "
+        )
+        single = [r for key in q.runs if (r := R.by.get(key)) is not None]
+        hF = [h for r in single for h in r.scenario.step_heights("F")]
+        hx = [h for r in single for h in r.scenario.step_heights("x")]
+        if lin is not None and hF and hx:
+            expl += (
+                f"Unsaturated, the {heights_text(hF, 'N')} step alone asks "
+                f"{lin.u_a_per_N * max(map(abs, hF)):.1f} V of u_a and "
+                f"{lin.u_b_per_N * max(map(abs, hF)):.1f} V of u_b, the "
+                f"{heights_text(hx, 'm')} step alone {lin.u_a_per_m * max(map(abs, hx)):.1f} V "
+                f"of u_a and {lin.u_b_per_m * max(map(abs, hx)):.1f} V of u_b. "
+            )
+        expl += (
+            f"On the rig, {saturation_text(single, R.s.rig.u_max)}: a valve held at its "
+            "limit breaks the cancellation the non-interaction controller relies on, and the "
+            "other channel moves. The rest of what the model leaves out (orifice flow, "
+            "friction, valve dynamics) adds to it."
         )
     out.append(
         _claim(
