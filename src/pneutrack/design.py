@@ -202,7 +202,8 @@ def design(rig: RigParams) -> Design:
 
     Cn follows from H^-1 = [[(s+e)/(2 g k_qa), -s N/(2 g k_qa)], [(s+e)/(2 g k_qb),
     s N/(2 g k_qb)]] and Hm (I - Hm)^-1 = diag(beta/s, alpha/(s q)); the plant's pole at
-    s = 0 (H is not in RH-infinity) cancels against the s of s N, so every entry is proper.
+    s = 0 (H is not in RH-infinity) cancels against the s of s N, so every entry is proper
+    (docs/derivations.md, items 1-2).
 
     References
     ----------

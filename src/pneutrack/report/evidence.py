@@ -204,7 +204,8 @@ def transient_explanation(R: RunIndex, names: Sequence[str]) -> str:
 
     hF, hx = height("F"), height("x")
     text = (
-        f"H_YR is type 3 (Eq. 30): the step error has zero integral, so the linear loop with "
+        f"H_YR is type 3 (Eq. 30; docs/derivations.md): the step error has zero integral, so "
+        f"the linear loop with "
         f"H(s) overshoots by {lin.overshoot_F_pct:.0f} % (force) and "
         f"{lin.overshoot_x_pct:.0f} % (position) by design; observed "
         f"{obs_F:.0f} % and {obs_x:.0f} %. "
