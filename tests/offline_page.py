@@ -31,6 +31,30 @@ def offline_dom(page: Path, profile: Path) -> str:
     return out.stdout
 
 
+def table_widths(page: Path, tmp: Path, window: str = "1100,900") -> list[tuple[int, int]]:
+    """(scroll width, visible width) of every scrolling table of ``page`` [px], laid out by
+    Chromium in a window of ``window`` pixels (a copy of the page with a measuring script
+    added; the page allows inline scripts only)."""
+    js = (
+        "<script>window.addEventListener('load', function () { var o = [];"
+        " document.querySelectorAll('div.scroll').forEach(function (d) {"
+        " o.push(d.scrollWidth + '/' + d.clientWidth); });"
+        " document.body.setAttribute('data-tables', o.join(' ')); });</script></body>"
+    )
+    copy = tmp / "measured.html"
+    copy.write_text(page.read_text(encoding="utf-8").replace("</body>", js), encoding="utf-8")
+    cmd = [
+        str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", f"--window-size={window}",
+        f"--user-data-dir={tmp / 'profile-layout'}", "--proxy-server=http://127.0.0.1:9",
+        "--virtual-time-budget=5000", "--dump-dom", copy.as_uri(),
+    ]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    found = re.search(r'data-tables="([^"]*)"', out.stdout)
+    assert found, "the measuring script did not run"
+    return [(int(a), int(b)) for a, b in (w.split("/") for w in found.group(1).split())]
+
+
 def images_shown(dom: str) -> tuple[int, int]:
     """(figures displayed, figures on the page) as the page's script counted them."""
     total = re.search(r'data-images-total="(\d+)"', dom)

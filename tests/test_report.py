@@ -15,7 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from offline_page import images_shown, needs_chromium, offline_dom  # the system Chromium
+from offline_page import (  # the system Chromium
+    images_shown,
+    needs_chromium,
+    offline_dom,
+    table_widths,
+)
 
 from pneutrack.reproduce import reproduce
 
@@ -178,3 +183,12 @@ def test_the_classical_margins_match_python_control() -> None:
     assert w180 == pytest.approx(w180_ref, rel=2e-3) and wc == pytest.approx(wc_ref, rel=2e-3)
     # A loop that never reaches 0 dB or -180 deg: no margins to mark.
     assert classical_margins(w, 0.1 / (1j * w + 1.0)) == (None, None, None, None)
+
+
+@needs_chromium
+def test_every_table_fits_a_desktop_window_without_scrolling(tree: Path, tmp_path: Path) -> None:
+    """The verdicts rest on the steady columns; with headers that could not wrap the
+    metrics table was twice the page's width (2196 px in 1053 on a full reproduction)."""
+    widths = table_widths(tree / "report.html", tmp_path)
+    assert len(widths) >= 2
+    assert all(scroll <= visible for scroll, visible in widths), widths

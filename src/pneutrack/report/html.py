@@ -47,7 +47,8 @@ figcaption { color: var(--muted); font-size: .9rem; margin-top: 4px; }
 .scroll { overflow-x: auto; -webkit-overflow-scrolling: touch; }
 table { border-collapse: collapse; font-size: .85rem; white-space: nowrap; }
 th, td { border-bottom: 1px solid var(--line); padding: 4px 8px; text-align: right; }
-th { background: #f6f6f6; position: sticky; top: 0; } td:nth-child(-n+2), th:nth-child(-n+2) { text-align: left; }
+th { background: #f6f6f6; position: sticky; top: 0; white-space: normal; vertical-align: bottom; min-width: 4.5em; }
+td:nth-child(2) { white-space: normal; min-width: 9em; } td:nth-child(-n+2), th:nth-child(-n+2) { text-align: left; }
 .claim { border: 1px solid var(--line); border-left: 6px solid var(--muted); border-radius: 6px;
          padding: 8px 14px; margin: 14px 0; }
 .claim.agrees { border-left-color: var(--ok); } .claim.disagrees { border-left-color: var(--bad); }
