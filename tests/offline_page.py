@@ -17,14 +17,15 @@ needs_chromium = pytest.mark.skipif(
 )
 
 
-def offline_dom(page: Path, profile: Path) -> str:
-    """The DOM of ``page`` after load, with nothing reachable but the file itself."""
+def offline_dom(page: Path, profile: Path, *flags: str) -> str:
+    """The DOM of ``page`` after load, with nothing reachable but the file itself;
+    ``flags`` are further Chromium switches (a window size)."""
     cmd = [
         str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu",
         "--disable-background-networking", "--disable-component-update", "--disable-sync",
         "--no-first-run", "--disable-extensions", f"--user-data-dir={profile}",
         "--proxy-server=http://127.0.0.1:9", "--proxy-bypass-list=<-loopback>",  # dead port
-        "--virtual-time-budget=10000", "--dump-dom", page.as_uri(),
+        "--virtual-time-budget=10000", *flags, "--dump-dom", page.as_uri(),
     ]  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
@@ -43,14 +44,8 @@ def table_widths(page: Path, tmp: Path, window: str = "1100,900") -> list[tuple[
     )
     copy = tmp / "measured.html"
     copy.write_text(page.read_text(encoding="utf-8").replace("</body>", js), encoding="utf-8")
-    cmd = [
-        str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", f"--window-size={window}",
-        f"--user-data-dir={tmp / 'profile-layout'}", "--proxy-server=http://127.0.0.1:9",
-        "--virtual-time-budget=5000", "--dump-dom", copy.as_uri(),
-    ]  # fmt: skip
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-2000:]
-    found = re.search(r'data-tables="([^"]*)"', out.stdout)
+    dom = offline_dom(copy, tmp / "profile-layout", f"--window-size={window}")
+    found = re.search(r'data-tables="([^"]*)"', dom)
     assert found, "the measuring script did not run"
     return [(int(a), int(b)) for a, b in (w.split("/") for w in found.group(1).split())]
 

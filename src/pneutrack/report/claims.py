@@ -148,12 +148,16 @@ def mean_interval(runs: Sequence[RunMetrics], key: ErrorKey) -> tuple[float | No
     return mean, math.sqrt(var)
 
 
-def _match(sim: float | None, paper: float, floor: float, is_mean: bool) -> bool:
-    if sim is None:
-        return False
-    if is_mean:
-        return abs(sim) <= max(PAPER_FACTOR * abs(paper), floor)
-    return paper / PAPER_FACTOR <= abs(sim) <= paper * PAPER_FACTOR
+def _within_factor(sim: float | None, paper: float) -> bool:
+    """A reported spread matched: the simulated one within :data:`PAPER_FACTOR` of it."""
+    return sim is not None and paper / PAPER_FACTOR <= abs(sim) <= paper * PAPER_FACTOR
+
+
+def _mean_verdict(mean: float, half_width: float, limit: float) -> Verdict:
+    """A mean judged with its interval ``|mean| +- half_width`` against ``limit``."""
+    if abs(mean) + half_width <= limit:
+        return "agrees"
+    return "disagrees" if abs(mean) - half_width > limit else "indeterminate"
 
 
 def _fig8_numbers(R: RunIndex) -> list[Claim]:
@@ -184,15 +188,16 @@ def _fig8_numbers(R: RunIndex) -> list[Claim]:
         for stat in ("mean", "std"):
             paper = PAPER[f"{stat}_{key}"]
             value, whole = getattr(st, stat), getattr(wh, stat)
-            matched = _match(value, paper, lsb, stat == "mean")
-            verdict: Verdict = "agrees" if matched else "disagrees"
             shown = unit_fmt(value, 3)
-            if stat == "mean" and value is not None:
+            verdict: Verdict
+            if stat == "std":
+                verdict = "agrees" if _within_factor(value, paper) else "disagrees"
+            elif value is None:
+                verdict = "disagrees"
+            else:
                 _, se = mean_interval(runs, key)
                 limit = max(PAPER_FACTOR * abs(paper), lsb)
-                lo, hi = abs(value) - 2.0 * se, abs(value) + 2.0 * se
-                verdict = "agrees" if hi <= limit else ("disagrees" if lo > limit else (
-                    "indeterminate"))  # fmt: skip
+                verdict = _mean_verdict(value, 2.0 * se, limit)
                 shown += (
                     f" ± {unit_fmt(2.0 * se, 3)} (two standard errors; limit {unit_fmt(limit, 3)})"
                 )
