@@ -29,6 +29,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("package", frozenset({"__init__"})),
     ("rig files from catalogue data", frozenset({"catalogue"})),
     ("reference waveforms", frozenset({"waveforms"})),
+    ("figures of the paper", frozenset({"paperinfo"})),
     ("shared", frozenset({"lti", "sensors", "results", "scenarios"})),
     ("experiment plans", frozenset({"experiments"})),
     ("measured data", frozenset({"measured"})),

@@ -49,9 +49,10 @@ from pneutrack.report.summary import (
     RigFigures,
     RunRecord,
 )
-from pneutrack.reproduce import interaction_scenarios, plan
+from pneutrack.reproduce import interaction_scenarios
+from pneutrack.reproduce.planning import diagnostic_scenario
 from pneutrack.results import SimResult
-from pneutrack.scenarios import SCENARIOS, Scenario, Step, load_scenario
+from pneutrack.scenarios import SCENARIOS, PaperInfo, Scenario, Step, load_scenario
 from pneutrack.sim import simulate
 
 DISTINCT = ("fig7a", "fig7b", "fig9a", "fig9b", "fig10a", "fig10b")  # fig8x = fig7x references
@@ -252,10 +253,27 @@ def test_claims_without_runs_are_not_assessed(rig: RigParams) -> None:
     # What each needs is named from the builtin scenarios' [paper] metadata.
     by = {c.id: c for c in claims}
     assert by["fig8-stats"].measure == "fig8a, fig8b"
-    assert by["p-large-errors"].measure == "fig7a/b with P and fig8a/b with proposed"
+    assert by["p-large-errors"].measure == "fig8a/b with P and fig8a/b with proposed"
     assert [c.id for c in claims if c.id.startswith("smaller-")] == [
         "smaller-steps", "smaller-step-sine", "smaller-sine-sine",
     ]  # fmt: skip
+
+
+def split_fig7_fig8(duration: float) -> list[Scenario]:
+    """The scenarios of a tree written when Figs. 7 and 8 were two scenarios with the same
+    references (fig7a with P, fig8a with the proposed controller), cut to ``duration``: the
+    paper's two, the interaction halves of fig7a and the diagnostics of fig8a."""
+    steps = load_scenario("fig8a").with_duration(duration)
+    fig7a = replace(steps, name="fig7a", paper=PaperInfo("Fig. 7(a)", ("p",), "fig8a"))
+    fig8a = replace(steps, paper=PaperInfo("Fig. 8(a)", ("proposed",), "fig7a"))
+    diag = [
+        diagnostic_scenario(fig8a, sfx, what)
+        for sfx, what in (
+            ("viscous-friction", "plant with viscous friction only"),
+            ("anti-windup", "proposed controller with anti-windup"),
+        )
+    ]
+    return [fig7a, fig8a, *interaction_scenarios(fig7a), *diag]
 
 
 def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
@@ -265,16 +283,15 @@ def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
     gives the stored claims, text for text. The one change: claims that are not assessed
     now get the same id as assessed ones ('smaller-step-sine', not 'smaller-step/sine')."""
     data = json.loads((DATA / "summary-a8de49d.json").read_text(encoding="utf-8"))
-    scenarios = {
-        s.scenario.name: s.scenario
-        for s in plan(RigParams(), scenarios=["fig7a", "fig8a"], duration=1.5)
-    }
+    scenarios = {sc.name: sc for sc in split_fig7_fig8(duration=1.5)}
     summary = ReproduceSummary.from_dict(data, scenarios.__getitem__)
     # The one addition since: the valve demand of the paper's step pair (None here).
     pair_keys = ("pair_F", "pair_x", "u_a_pair", "u_b_pair")
     written = summary.to_dict()
     for lin in written["linear"].values():  # type: ignore[union-attr]
         assert all(lin.pop(k) is None for k in pair_keys)  # type: ignore[union-attr]
+    # Added since, empty here: the linear baseline and the friction study.
+    assert written.pop("baseline") == {} and written.pop("friction_study") == []
     assert written == data
     fixed = {"smaller-step/sine": "smaller-step-sine", "smaller-sine/sine": "smaller-sine-sine"}
     stored = [replace(c, id=fixed.get(c.id, c.id)) for c in summary.claims]
@@ -282,8 +299,13 @@ def test_claims_rejudged_from_the_pre_typed_json_are_the_stored_ones() -> None:
     # The explanations that quote the valve demand now say it is each step's alone (this
     # file holds no demand of the pair taken at once); everything else is as stored.
     reworded = {"p-large-errors", "smaller-steps", "proposed-interaction"}
-    assert [replace(c, explanation="") if c.id in reworded else c for c in judged] == [
-        replace(c, explanation="") if c.id in reworded else c for c in stored
+    # fig7b, absent from this tree, is now fig8b (Figs. 7(b) and 8(b) are one scenario): the
+    # measure of the P claim names it so.
+    by = {c.id: c for c in judged}
+    assert by["p-large-errors"].measure.startswith("P (fig7a, fig8b) against the proposed ")
+    assert next(c for c in stored if c.id == "p-large-errors").measure.startswith("P (fig7a/b)")
+    assert [replace(c, explanation="", measure="") if c.id in reworded else c for c in judged] == [
+        replace(c, explanation="", measure="") if c.id in reworded else c for c in stored
     ]
     for c in judged:
         if c.id in reworded:

@@ -29,7 +29,7 @@ from pneutrack.reproduce import reproduce
 def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("report")
     reproduce(
-        out, scenarios=["fig7a", "fig10a"], controllers=["p", "proposed"], duration=1.5,
+        out, scenarios=["fig8a", "fig10a"], controllers=["p", "proposed"], duration=1.5,
         jobs=1, extras=False, svg=True,
     )  # fmt: skip
     return out
@@ -47,8 +47,8 @@ def test_importing_the_package_and_report_does_not_load_matplotlib() -> None:
 
 def test_figures_are_png_and_svg(tree: Path) -> None:
     for stem in [
-        tree / "fig7a" / "overlay",
-        tree / "fig7a" / "p" / "figure",
+        tree / "fig8a" / "overlay",
+        tree / "fig8a" / "p" / "figure",
         tree / "figures" / "decoupling",
     ]:
         png = stem.with_suffix(".png").read_bytes()
@@ -96,7 +96,7 @@ def test_the_table_of_contents_resolves_and_the_page_stays_small(tree: Path) -> 
     assert toc is not None
     anchors = re.findall(r'href="#([^"]+)"', toc.group(1))
     assert len(anchors) >= 6 and set(anchors) <= ids
-    assert {"claims", "metrics", "figures", "sc-fig7a", "sc-fig10a"} <= set(anchors)
+    assert {"claims", "metrics", "figures", "sc-fig8a", "sc-fig10a"} <= set(anchors)
     assert "pneutrack " in html.split("<nav", 1)[0]  # provenance above the contents
     # Palette PNGs and linked per-run figures: this 2-scenario tree in a small fraction of
     # the 2 MB that the whole reproduction must stay under (measured there separately).

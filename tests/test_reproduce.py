@@ -45,7 +45,7 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[in
     out = tmp_path_factory.mktemp("small")
     calls: list[tuple[int, int, str]] = []
     reproduce(
-        out, scenarios=["fig7a", "fig8a"], controllers=["p", "proposed", BEYOND], duration=1.5,
+        out, scenarios=["fig8a", "fig8b"], controllers=["p", "proposed", BEYOND], duration=1.5,
         jobs=1, progress=lambda i, n, o: calls.append((i, n, o.spec.key)),
     )  # fmt: skip
     return out, calls
@@ -54,16 +54,17 @@ def small(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[in
 def test_plan_adds_interaction_and_diagnostic_runs(rig: Any) -> None:
     specs = plan(rig)
     keys = [s.key for s in specs]
-    # Four rows (the paper's three and the one beyond it) on the eight scenarios and the two
-    # interaction halves, and the two diagnostics.
-    assert len(keys) == len(set(keys)) == 8 * 4 + 2 * 4 + 2
-    assert "fig7a-F-only/p" in keys and "fig8a-viscous-friction/proposed" in keys
-    assert "fig10b/proposed-beyond" in keys and "fig7a-x-only/proposed-beyond" in keys
+    # Four rows (the paper's three and the one beyond it) on the six scenarios (Figs. 7 and 8
+    # share fig8a/b) and the two interaction halves, and the two diagnostics.
+    assert len(keys) == len(set(keys)) == 6 * 4 + 2 * 4 + 2
+    assert "fig8a-F-only/p" in keys and "fig8a-viscous-friction/proposed" in keys
+    assert "fig10b/proposed-beyond" in keys and "fig8a-x-only/proposed-beyond" in keys
+    assert not any(k.startswith("fig7") for k in keys)
     beyond = next(s for s in specs if s.key == "fig10b/proposed-beyond")
     assert (beyond.controller, beyond.anti_windup, beyond.shaping) == ("proposed", True, True)
     aw = next(s for s in specs if s.key == "fig8a-anti-windup/proposed")
     assert (aw.anti_windup, aw.shaping) == (True, False)  # the diagnostic, as it was
-    fo = next(s for s in specs if s.key == "fig7a-F-only/p").scenario
+    fo = next(s for s in specs if s.key == "fig8a-F-only/p").scenario
     assert {s.channel for s in fo.steps} == {"F"}
 
 
@@ -89,8 +90,8 @@ def test_plan_checks_a_scenario_as_cut_to_duration(rig: Any) -> None:
 
 def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
     out, _ = small
-    runs = ["fig7a/p", "fig7a/proposed", "fig8a/p", "fig8a/proposed", "fig7a-F-only/p",
-            "fig7a-x-only/proposed", "fig8a-anti-windup/proposed"]  # fmt: skip
+    runs = ["fig8a/p", "fig8a/proposed", "fig8b/p", "fig8b/proposed", "fig8a-F-only/p",
+            "fig8a-x-only/proposed", "fig8a-anti-windup/proposed"]  # fmt: skip
     for key in runs:
         for f in RUN_FILES + ("figure.png",):
             assert (out / key / f).is_file(), f"{key}/{f}"
@@ -99,7 +100,7 @@ def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
         "metrics.json",
         "summary.md",
         "report.html",
-        "fig7a/overlay.png",
+        "fig8b/overlay.png",
         "figures/decoupling.png",
         "figures/robustness.png",
     ):
@@ -108,15 +109,16 @@ def test_tree_layout(small: tuple[Path, list[tuple[int, int, str]]]) -> None:
     assert 'alt="loops broken at the plant input"' in html
     summary = read_json(out / "metrics.json")
     assert {(m["scenario"], m["controller"]) for m in summary["runs"]} >= {
-        ("fig7a", "p"),
-        ("fig8a", "proposed"),
+        ("fig8a", "p"),
+        ("fig8b", "proposed"),
     }
     assert set(summary["interaction"]) == {"p", "proposed", BEYOND}
-    m = read_json(out / "fig7a" / "p" / "metrics.json")
-    assert m["scenario"] == "fig7a" and m["controller"] == "p" and m["plant"] == "rig"
+    m = read_json(out / "fig8a" / "p" / "metrics.json")
+    assert m["scenario"] == "fig8a" and m["controller"] == "p" and m["plant"] == "rig"
+    assert m["paper_figure"] == "Fig. 7(a)"  # Fig. 7(a) shows P on fig8a's references
     assert set(m["whole"]) == {"e_f", "e_x"} and set(m["steady"]) == {"e_f", "e_x"}
-    man = read_json(out / "fig7a" / "p" / "manifest.json")
-    assert man["scenario"] == "fig7a" and man["seed"] == 0
+    man = read_json(out / "fig8a" / "p" / "manifest.json")
+    assert man["scenario"] == "fig8a" and man["seed"] == 0
 
 
 def test_the_row_beyond_the_paper_is_in_every_table_and_runs_with_its_options(
@@ -129,7 +131,7 @@ def test_the_row_beyond_the_paper_is_in_every_table_and_runs_with_its_options(
     out, _ = small
     summary: Any = read_json(out / "metrics.json")
     rows = [m for m in summary["runs"] if m["controller"] == BEYOND]
-    assert {m["scenario"] for m in rows} == {"fig7a", "fig8a", "fig7a-F-only", "fig7a-x-only"}
+    assert {m["scenario"] for m in rows} == {"fig8a", "fig8b", "fig8a-F-only", "fig8a-x-only"}
     assert all(m["variant"] == {"viscous_only": False, "anti_windup": True, "shaping": True,
                                 "friction_comp": True}
                for m in rows)  # fmt: skip
@@ -137,7 +139,7 @@ def test_the_row_beyond_the_paper_is_in_every_table_and_runs_with_its_options(
     # as written before the options existed
     assert all("shaping" not in m["variant"] and "friction_comp" not in m["variant"] for m in paper)
     assert BEYOND in summary["transient_invariance"] and BEYOND not in summary["linear"]
-    for sc in ("fig7a", "fig8a", "fig7a-F-only"):
+    for sc in ("fig8a", "fig8b", "fig8a-F-only"):
         man = read_json(out / sc / BEYOND / "manifest.json")
         assert man["controller"] == "proposed" and man["anti_windup"] is True
         assert man["shaping"]["rate_x"] > 0 and man["group"] in ("paper", "interaction")
@@ -259,12 +261,12 @@ def test_reproduce_reads_nothing_back_from_disk(
             if name.startswith("pneutrack") and hasattr(mod, fn):
                 monkeypatch.setattr(mod, fn, boom)
     summary = reproduce(
-        tmp_path, scenarios=["fig7a", "fig8a"], controllers=["p", "proposed"], duration=1.0,
+        tmp_path, scenarios=["fig8a", "fig8b"], controllers=["p", "proposed"], duration=1.0,
         jobs=1,
     )  # fmt: skip
     assert set(summary.interaction) == {"p", "proposed"}
     assert set(summary.transient_invariance) == {"p", "proposed"}
-    assert (tmp_path / "fig7a" / "overlay.png").is_file()
+    assert (tmp_path / "fig8b" / "overlay.png").is_file()
 
 
 def _parse(mod: Any, argv: list[str]) -> argparse.Namespace:
@@ -317,7 +319,7 @@ def test_end_to_end_reproduce_pins_the_verdicts(tmp_path: Path) -> None:
         cmd = [sys.executable, "-c", code, "--out", str(out)]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
-    assert "[42/42]" in res.stderr
+    assert "[34/34]" in res.stderr
     summary = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
     v = {c["id"]: c for c in summary["claims"]}
     # What the virtual rig supports ...
@@ -337,6 +339,42 @@ def test_end_to_end_reproduce_pins_the_verdicts(tmp_path: Path) -> None:
     assert v["smaller-steps"]["verdict"] == "disagrees"
     assert "type 3" in v["smaller-steps"]["explanation"]
     assert all(m["status"] == "ok" for m in summary["runs"])
+    # The baseline beside the ratios: the paper's own linear model misses 0.5 too.
+    assert "out of reach of the paper's own model" in v["smaller-steps"]["explanation"]
+    base = summary["baseline"]["fig8a"]
+    ratio_F = base["proposed"]["rms_e_f"] / base["p"]["rms_e_f"]
+    ratio_x = base["proposed"]["rms_e_x"] / base["p"]["rms_e_x"]
+    assert 0.5 < ratio_F < 0.7 and 0.7 < ratio_x < 0.85, (ratio_F, ratio_x)
+    assert any("paper plant, linear, unsaturated" in k for k, _ in v["smaller-steps"]["values"])
+    # The friction study: 13 points, and it says why std e_f agrees.
+    assert len(summary["friction_study"]) == 13
+    assert "coincidence" in v["fig8-std-e_f"]["explanation"]
+    assert (out / "figures" / "friction.png").is_file()
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert 'id="friction"' in html and "As explained under" in html
+    # One run per experiment: no two runs of the same references, controller and options.
+    seen: dict[tuple[str, ...], str] = {}
+    for man_path in out.glob("*/*/manifest.json"):
+        man = json.loads(man_path.read_text(encoding="utf-8"))
+        sc = load_scenario(man_path.parent / "scenario.toml")
+        refs = repr((sorted(sc.components, key=repr), sc.duration, sc.steady))
+        what = (
+            refs,
+            *(
+                json.dumps(man.get(k), sort_keys=True)
+                for k in (
+                    "controller",
+                    "plant",
+                    "viscous_only",
+                    "anti_windup",
+                    "shaping",
+                    "friction_comp",
+                )
+            ),
+        )
+        assert what not in seen, (man_path.parent, seen.get(what))
+        seen[what] = str(man_path.parent)
+    assert len(seen) == 34
 
 
 def _tree(root: Path) -> set[Path]:
@@ -385,9 +423,30 @@ def test_two_scenarios_with_one_name_are_refused(
 
 def test_a_file_named_like_a_builtin_is_refused_beside_it(rig: Any, tmp_path: Path) -> None:
     f = tmp_path / "mine.toml"
-    f.write_text(load_scenario("fig7a").to_toml())
-    with pytest.raises(ScenarioError, match="'fig7a' is given twice"):
-        plan(rig, scenarios=["fig7a", str(f)], controllers=["p"])
+    f.write_text(load_scenario("fig8a").to_toml())
+    with pytest.raises(ScenarioError, match="'fig8a' is given twice"):
+        plan(rig, scenarios=["fig8a", str(f)], controllers=["p"])
+
+
+def test_one_experiment_runs_once(rig: Any, tmp_path: Path) -> None:
+    """fig7a and fig8a name one scenario (Figs. 7(a) and 8(a) show the same steps): given
+    both, it runs once per controller; a file of its references under another name is
+    refused with one line naming both; the default plan has no two runs of the same
+    references, controller and options."""
+    specs = plan(rig, scenarios=["fig7a", "fig8a"], controllers=["p", "proposed"], extras=False)
+    assert [s.key for s in specs] == ["fig8a/p", "fig8a/proposed"]
+    f = tmp_path / "mine.toml"
+    f.write_text(replace(load_scenario("fig8a"), name="mine", paper=PaperInfo()).to_toml())
+    with pytest.raises(ScenarioError, match="scenario 'mine' .* has the references, duration "
+                       "and steady windows of 'fig8a'"):  # fmt: skip
+        plan(rig, scenarios=["fig8a", str(f)], controllers=["p"])
+    seen = set()
+    for s in plan(rig):
+        sc = s.scenario
+        what = (repr(sorted(sc.components, key=repr)), sc.duration, s.controller, s.plant,
+                s.viscous_only, s.anti_windup, s.shaping, s.friction_comp)  # fmt: skip
+        assert what not in seen, s.key
+        seen.add(what)
 
 
 # --- The overwrite rule of --out (docs/reproduce.md) -------------------------------------
@@ -547,7 +606,7 @@ def _drop_column(log: Path, column: str) -> None:
 
 @pytest.mark.parametrize(
     ("flags", "run", "column"),
-    [(["--recompute"], "fig7a/p", "u_a"), ([], "fig8a/proposed", "x")],
+    [(["--recompute"], "fig8b/p", "u_a"), ([], "fig8a/proposed", "x")],
     ids=["metrics-recomputed", "step-responses"],
 )
 def test_rebuild_from_a_log_without_a_column_is_one_line(
@@ -637,4 +696,4 @@ def test_rows_are_named_by_what_ran() -> None:
     assert row_base("proposed-aw-shape") == "proposed" and is_beyond("proposed-aw-shape")
     assert row_label("proposed-aw-shape") == "proposed + anti-windup + shaping (beyond the paper)"
     assert row_label(BEYOND) == BEYOND_LABEL and row_base(BEYOND) == "proposed"
-    assert row_base("fig7a-x-only") == "fig7a-x-only" and not is_beyond("proposed")
+    assert row_base("fig8a-x-only") == "fig8a-x-only" and not is_beyond("proposed")

@@ -11,7 +11,7 @@ import pytest
 
 from pneutrack.errors import ScenarioError
 from pneutrack.params import RigParams
-from pneutrack.scenarios import SCENARIOS, PaperInfo, load_scenario, parse_scenario
+from pneutrack.scenarios import ALIASES, SCENARIOS, PaperInfo, load_scenario, parse_scenario
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
@@ -26,21 +26,29 @@ def test_builtin_scenarios_load_check_and_round_trip(name: str, rig: RigParams) 
 
 
 def test_builtin_paper_metadata_is_consistent() -> None:
-    """compare_with names a builtin with the same references, other controllers, and
-    points back; figures group by panel ("Fig. 7(a)" is in "Fig. 7")."""
+    """Every figure of the paper's Section 5 is shown by exactly one builtin scenario per
+    controller; Figs. 7 and 8 share fig8a/b (one experiment each), the names fig7a/b load
+    them, and no two builtins have the same references (each experiment runs once)."""
     by = {n: load_scenario(n) for n in SCENARIOS}
-    pairs = {n: sc.paper.compare_with for n, sc in by.items() if sc.paper.compare_with}
-    assert pairs == {"fig7a": "fig8a", "fig7b": "fig8b", "fig8a": "fig7a", "fig8b": "fig7b"}
-    for n, other in pairs.items():
-        a, b = by[n], by[other]
-        assert (a.steps, a.sines, a.steady) == (b.steps, b.sines, b.steady)
-        assert not set(a.paper.controllers) & set(b.paper.controllers)
-        assert b.paper.compare_with == n
-    assert by["fig7a"].paper.figure_group == "Fig. 7"
+    shown = {f: n for n, sc in by.items() for f, _ in sc.paper.shown}
+    assert shown == {
+        "Fig. 7(a)": "fig8a", "Fig. 7(b)": "fig8b", "Fig. 8(a)": "fig8a", "Fig. 8(b)": "fig8b",
+        "Fig. 9(a)": "fig9a", "Fig. 9(b)": "fig9b", "Fig. 10(a)": "fig10a", "Fig. 10(b)": "fig10b",
+    }  # fmt: skip
+    assert by["fig8a"].paper.shows("Fig. 7", "p") and by["fig8a"].paper.shows("Fig. 8", "proposed")
+    assert not by["fig8a"].paper.shows("Fig. 7", "proposed")
+    assert by["fig8a"].paper.figure_for("p") == "Fig. 7(a)"
+    assert by["fig8a"].paper.figure_for("noninteracting") == "Figs. 7(a), 8(a)"
+    assert by["fig8a"].paper.figure_groups == ("Fig. 8", "Fig. 7")
+    for alias, name in ALIASES.items():
+        assert load_scenario(alias) == by[name]
+    refs = [(sc.duration, sc.components, sc.steady) for sc in by.values()]
+    assert len(set(map(repr, refs))) == len(refs)
+    assert not any(sc.paper.compare_with for sc in by.values())
     assert by["fig10b"].paper.figure_group == "Fig. 10"
     kinds = {n: sc.reference_kind for n, sc in by.items()}
     assert kinds == {
-        "fig7a": "steps", "fig7b": "steps", "fig8a": "steps", "fig8b": "steps",
+        "fig8a": "steps", "fig8b": "steps",
         "fig9a": "step/sine", "fig9b": "step/sine", "fig10a": "sine/sine", "fig10b": "sine/sine",
     }  # fmt: skip
     assert by["fig8b"].step_heights("F") == (-500.0,)
@@ -61,6 +69,15 @@ def test_metadata_round_trips_and_legacy_files_are_read() -> None:
     )  # fmt: skip
     assert old.paper == PaperInfo("Fig. 8(a)", ("proposed",))
     assert old.paper_figure == "Fig. 8(a)" and old.paper_controllers == ("proposed",)
+    both = parse_scenario(
+        tomllib.loads('name = "s"\nduration = 1\n[paper]\nfigure = "Fig. 8(a)"\n'
+                      'controllers = ["proposed"]\n'
+                      'also = [{ figure = "Fig. 7(a)", controllers = ["p", "noninteracting"] }]\n')
+    )  # fmt: skip
+    assert both.paper.also == (("Fig. 7(a)", ("p", "noninteracting")),)
+    assert parse_scenario(tomllib.loads(both.to_toml())) == both
+    assert both.paper.all_controllers == ("proposed", "p", "noninteracting")
+    assert both.paper.figures_text == "Fig. 7(a) (p, noninteracting), Fig. 8(a) (proposed)"
 
 
 @pytest.mark.parametrize(
@@ -68,7 +85,7 @@ def test_metadata_round_trips_and_legacy_files_are_read() -> None:
     [
         (
             '[paper]\nfigur = "Fig. 1"\n',
-            "[paper]: unknown key 'figur', allowed compare_with, controllers, figure",
+            "[paper]: unknown key 'figur', allowed also, compare_with, controllers, figure",
         ),
         (
             '[paper]\ncontrollers = ["pid"]\n',
@@ -78,6 +95,20 @@ def test_metadata_round_trips_and_legacy_files_are_read() -> None:
         ("[paper]\nfigure = 7\n", "[paper]: figure = 7 must be a string"),
         ('[paper]\ncompare_with = "a"\n', "compare_with = 'a' must be the name of another"),
         ("paper = 1\n", "[paper] must be a table"),
+        ('[paper]\nfigure = "Fig. 1"\nalso = 1\n', "also = 1 must be an array of tables"),
+        ('[paper]\nfigure = "Fig. 1"\nalso = [1]\n', "[paper] also[0] must be a table"),
+        (
+            '[paper]\nfigure = "Fig. 1"\nalso = [{ figure = "Fig. 2" }]\n',
+            "also[0]: give a figure and a non-empty list of controllers",
+        ),
+        (
+            '[paper]\nfigure = "F"\nalso = [{ figure = "G", controllers = ["q"] }]\n',
+            "also[0]: controllers has 'q', allowed",
+        ),
+        (
+            '[paper]\nalso = [{ figure = "G", controllers = ["p"] }]\n',
+            "also needs the figure the scenario is named for",
+        ),
         ('derived_from = "a"\n', "derived_from = 'a' must be the name of another scenario"),
         (
             'paper_figure = "Fig. 1"\n[paper]\nfigure = "Fig. 1"\n',
@@ -450,7 +481,7 @@ def test_the_ident_plan(rig: RigParams) -> None:
     assert IDENT_PLAN == tuple((n, "p") for n in IDENT_SCENARIOS)
     runs = plan_scenarios(rig=rig)
     assert [(sc.name, c) for sc, c in runs] == list(IDENT_PLAN)
-    with pytest.raises(ScenarioError, match="plan: scenario 'fig99', allowed fig7a"):
+    with pytest.raises(ScenarioError, match="plan: scenario 'fig99', allowed fig8a"):
         plan_scenarios((("fig99", "p"),))
     with pytest.raises(ScenarioError, match="controller 'pid', allowed p, noninteracting"):
         plan_scenarios((("ident-hold", "pid"),))

@@ -76,7 +76,7 @@ def measure(
         out[f"{name} RMS e_f N"] = _f(m.whole.of("e_f").rms)
         out[f"{name} RMS e_x mm"] = 1e3 * _f(m.whole.of("e_x").rms)
         out[f"{name} sat u_b %"] = 100 * m.saturation.u_b
-    F_only, x_only = interaction_scenarios(load_scenario("fig7a"))
+    F_only, x_only = interaction_scenarios(load_scenario("fig8a"))
     out["x moved by a 500 N step alone, mm"] = 1e3 * _f(run(F_only).whole.of("e_x").max_abs)
     out["F moved by a 0.05 m step alone, N"] = _f(run(x_only).whole.of("e_f").max_abs)
     for name in ("fig10a", "fig10b"):

@@ -39,6 +39,7 @@ __all__ = [
     "SS",
     "FrequencyResponse",
     "LoopResponse",
+    "LinearErrors",
     "LinearSummary",
     "trim",
     "tf",
@@ -54,6 +55,7 @@ __all__ = [
     "pbh_minimal",
     "discretize",
     "expm",
+    "forced_response",
     "step_response",
 ]
 
@@ -412,6 +414,18 @@ def step_response(Ad: Array, Bd: Array, C: Array, D: Array, n_samples: int) -> A
     return out
 
 
+def forced_response(Ad: Array, Bd: Array, C: Array, D: Array, u: Array) -> Array:
+    """Response of the sampled system from rest to the input sequence ``u`` (n, inputs):
+    ``y_k = C x_k + D u_k``, ``x_{k+1} = Ad x_k + Bd u_k``, ``x_0 = 0``; shape (n, outputs)."""
+    X = np.zeros((len(u), Ad.shape[0]))
+    Bu = u @ Bd.T
+    x = np.zeros(Ad.shape[0])
+    for k in range(len(u)):
+        X[k] = x
+        x = Ad @ x + Bu[k]
+    return np.asarray(X @ C.T + u @ D.T, dtype=np.float64)
+
+
 def discretize(G: SS, Ts: float, method: str) -> SS:
     """Sample ``G`` at ``Ts``: Tustin (bilinear, no prewarping) or zero-order hold.
 
@@ -497,6 +511,27 @@ class LoopResponse:
     loop: CArray
     sigma_S: Array
     sigma_T: Array
+
+
+@dataclass(frozen=True)
+class LinearErrors(Record):
+    """RMS tracking errors of a scenario run on the paper's own linear model: the sampled loop
+    of H(s) (Eq. 11) with the discrete controller, no saturation, no Coulomb friction, no
+    noise (:func:`pneutrack.loops.sampled_closed_loop`). The baseline a claim about error
+    ratios is read against: what the paper's model itself can reach.
+
+    Attributes
+    ----------
+    rms_e_f, rms_e_x : float
+        Over the whole run [N], [m].
+    steady_rms_e_f, steady_rms_e_x : float or None
+        Over the scenario's steady-state windows [N], [m]; None without windows.
+    """
+
+    rms_e_f: float
+    rms_e_x: float
+    steady_rms_e_f: float | None = None
+    steady_rms_e_x: float | None = None
 
 
 @dataclass(frozen=True)

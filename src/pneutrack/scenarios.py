@@ -8,8 +8,8 @@ A scenario file::
     derived_from = "fig8a"                           # optional: built from that scenario
     [paper]                                          # optional: what it is in the paper
     figure = "Fig. 8(a)"                             # the figure it reproduces
-    controllers = ["proposed"]                       # the controllers the paper shows on it
-    compare_with = "fig7a"                           # the same references, other controllers
+    controllers = ["proposed"]                       # the controllers that figure shows
+    also = [{ figure = "Fig. 7(a)", controllers = ["p"] }]   # same references, other figures
     [F_ref]                                          # N, deviation from F0
     steps = [{ t = 0.5, height = 500.0 }]
     sines = [{ t = 0.5, amplitude = 300.0, frequency = 0.5, phase = 0.0 }]   # Hz, rad
@@ -39,12 +39,10 @@ it is read with the scenario, and :meth:`Scenario.to_toml` writes its absolute p
 (what ``pneutrack reproduce`` runs) and the identification experiments
 :data:`IDENT_SCENARIOS` (``docs/identification-experiments.md``).
 
-The ``[paper]`` table is what the claims of :mod:`pneutrack.report.claims` select runs by:
-the scenarios of a figure (``figure`` without its panel, e.g. "Fig. 7"), the controllers the
-paper shows on each, and ``compare_with``, the scenario with the same references shown with
-other controllers (Fig. 7(a) with P, Fig. 8(a) with the proposed controller). Files written
-before the table existed give ``paper_figure`` and ``paper_controllers`` at the top level;
-they are still read (not both forms in one file).
+The ``[paper]`` table (:mod:`pneutrack.paperinfo`) is what the claims of
+:mod:`pneutrack.report.claims` select runs by: every figure that shows the scenario's
+references and the controllers each shows (Fig. 7(a) with P and Fig. 8(a) with the proposed
+controller are one scenario, ``fig8a``; the names fig7a/b load fig8a/b, :data:`ALIASES`).
 """
 
 from __future__ import annotations
@@ -61,8 +59,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pneutrack._types import CONTROLLERS
 from pneutrack.errors import ScenarioError
+from pneutrack.paperinfo import PaperInfo, paper_toml, parse_paper, toml_string
 from pneutrack.params import RigParams, read_toml
 from pneutrack.waveforms import (
     KINDS,
@@ -80,6 +78,7 @@ from pneutrack.waveforms import (
 )
 
 __all__ = [
+    "ALIASES",
     "BUILTIN",
     "IDENT_SCENARIOS",
     "MAX_SAMPLES",
@@ -101,44 +100,23 @@ Array = NDArray[np.float64]
 # The longest run accepted: 4e6 samples (about 67 min at 1 kHz), ~1 GiB of 16 channels held
 # by the simulator or the real-time loop and their log.
 MAX_SAMPLES = 4_000_000
-#: The paper's scenarios, Figs. 7-10: what ``pneutrack reproduce`` runs.
-SCENARIOS = ("fig7a", "fig7b", "fig8a", "fig8b", "fig9a", "fig9b", "fig10a", "fig10b")
+#: The paper's scenarios, Figs. 7-10: what ``pneutrack reproduce`` runs. Figs. 7 and 8 show
+#: the same references (with the P and the proposed controller), so fig8a/b are Fig. 7(a)/(b)
+#: too, and each of their runs is made once.
+SCENARIOS = ("fig8a", "fig8b", "fig9a", "fig9b", "fig10a", "fig10b")
+#: Names that load another builtin scenario: the paper's Fig. 7 panels are fig8a/b's
+#: references (``[paper] also`` of those files).
+ALIASES = {"fig7a": "fig8a", "fig7b": "fig8b"}
 #: The identification experiments (``docs/identification-experiments.md``), not the paper's.
 IDENT_SCENARIOS = ("ident-hold", "ident-prbs", "ident-chirp", "ident-ramps")
 #: Every scenario shipped with the package, loadable by name.
 BUILTIN = SCENARIOS + IDENT_SCENARIOS
 
 
-_PANEL = re.compile(r"\s*\([^()]*\)\s*$")
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 _NAME_RULE = (
     "allowed letters, digits, '.', '_', '-' (a letter or digit first), at most 64 characters"
 )
-
-
-@dataclass(frozen=True)
-class PaperInfo:
-    """What a scenario is in the paper (the ``[paper]`` table); empty for other scenarios.
-
-    Attributes
-    ----------
-    figure : str
-        The figure the scenario reproduces, e.g. "Fig. 7(a)"; "" when none.
-    controllers : tuple of str
-        The controllers the paper shows on it (names of :data:`pneutrack._types.CONTROLLERS`).
-    compare_with : str
-        Name of the scenario with the same references that the paper shows with other
-        controllers ("fig8a" for fig7a); "" when none.
-    """
-
-    figure: str = ""
-    controllers: tuple[str, ...] = ()
-    compare_with: str = ""
-
-    @property
-    def figure_group(self) -> str:
-        """The figure without its panel: "Fig. 7(a)" gives "Fig. 7"."""
-        return _PANEL.sub("", self.figure)
 
 
 @dataclass(frozen=True)
@@ -315,21 +293,13 @@ class Scenario:
         """TOML text that :func:`parse_scenario` reads back to an equal scenario (a ``csv``
         component by its file's absolute path, read again)."""
         lines = [
-            f"name = {_q(self.name)}",
-            f"description = {_q(self.description)}",
+            f"name = {toml_string(self.name)}",
+            f"description = {toml_string(self.description)}",
             f"duration = {self.duration!r}",
         ]
         if self.derived_from:
-            lines.append(f"derived_from = {_q(self.derived_from)}")
-        pp = self.paper
-        if pp != PaperInfo():
-            lines.append("\n[paper]")
-            if pp.figure:
-                lines.append(f"figure = {_q(pp.figure)}")
-            if pp.controllers:
-                lines.append("controllers = [" + ", ".join(_q(c) for c in pp.controllers) + "]")
-            if pp.compare_with:
-                lines.append(f"compare_with = {_q(pp.compare_with)}")
+            lines.append(f"derived_from = {toml_string(self.derived_from)}")
+        lines += paper_toml(self.paper)
         for ch in ("F", "x"):
             table = []
             for kind, cls in KINDS.items():
@@ -344,17 +314,12 @@ class Scenario:
         return "\n".join(lines) + "\n"
 
 
-def _q(s: str) -> str:
-    """A TOML basic string."""
-    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
-
 def _toml_item(c: Component, keys: tuple[tuple[str, str, object], ...]) -> str:
     """``{ key = value, ... }`` of a component, every key of ``keys`` in order."""
     parts = []
     for key, _, _ in keys:
         v = getattr(c, key)
-        parts.append(f"{key} = {_q(v) if isinstance(v, str) else repr(v)}")
+        parts.append(f"{key} = {toml_string(v) if isinstance(v, str) else repr(v)}")
     return "{ " + ", ".join(parts) + " }"
 
 
@@ -458,7 +423,7 @@ def parse_scenario(
         )
     return Scenario(
         name, desc, duration, tuple(found["steps"]), tuple(found["sines"]), tuple(windows),
-        _parse_paper(where, name, data), derived, source,
+        parse_paper(where, name, data), derived, source,
         **{k: tuple(v) for k, v in found.items() if k not in ("steps", "sines")},
     )  # fmt: skip
 
@@ -517,50 +482,9 @@ def _read_csv(w: str, kw: Mapping[str, Any]) -> tuple[tuple[float, ...], tuple[f
     return tuple(times.tolist()), tuple(values.tolist())
 
 
-def _parse_paper(where: str, name: str, data: Mapping[str, Any]) -> PaperInfo:
-    """The ``[paper]`` table, or the top-level ``paper_figure`` / ``paper_controllers`` of
-    files written before it existed."""
-    legacy = [k for k in ("paper_figure", "paper_controllers") if k in data]
-    if "paper" in data and legacy:
-        raise ScenarioError(
-            f"{where}: {legacy[0]!r} and a [paper] table: give the figure and the controllers "
-            "in [paper] only (figure, controllers, compare_with)"
-        )
-    if legacy:
-        tab: Mapping[str, Any] = {
-            "figure": data.get("paper_figure", ""),
-            "controllers": data.get("paper_controllers", []),
-        }
-        tw, keys = where, {"figure": "paper_figure", "controllers": "paper_controllers"}
-    else:
-        tab = data.get("paper", {})
-        tw = f"{where} [paper]"
-        if not isinstance(tab, Mapping):
-            raise ScenarioError(f"{tw} must be a table")
-        _keys(tw, tab, {"figure", "controllers", "compare_with"}, set())
-        keys = {"figure": "figure", "controllers": "controllers"}
-    fig = tab.get("figure", "")
-    if not isinstance(fig, str):
-        raise ScenarioError(f"{tw}: {keys['figure']} = {fig!r} must be a string")
-    pc = tab.get("controllers", [])
-    if not (isinstance(pc, list) and all(isinstance(c, str) for c in pc)):
-        raise ScenarioError(f"{tw}: {keys['controllers']} = {pc!r} must be a list of strings")
-    for c in pc:
-        if c not in CONTROLLERS:
-            raise ScenarioError(
-                f"{tw}: {keys['controllers']} has {c!r}, allowed {', '.join(CONTROLLERS)}"
-            )
-    cw = tab.get("compare_with", "")
-    if not isinstance(cw, str) or cw == name:
-        raise ScenarioError(
-            f"{tw}: compare_with = {cw!r} must be the name of another scenario (the same "
-            "references shown with other controllers)"
-        )
-    return PaperInfo(fig, tuple(pc), cw)
-
-
 def load_scenario(name_or_path: str | Path, rig: RigParams | None = None) -> Scenario:
-    """A builtin scenario by name (see :data:`BUILTIN`) or a TOML file by path.
+    """A builtin scenario by name (see :data:`BUILTIN`; a name of :data:`ALIASES` loads the
+    scenario it names) or a TOML file by path.
 
     With ``rig`` the references are checked against its [safety] limits.
 
@@ -569,7 +493,7 @@ def load_scenario(name_or_path: str | Path, rig: RigParams | None = None) -> Sce
     ScenarioError
         Unknown name, unreadable or malformed file, or references outside the limits.
     """
-    key = str(name_or_path)
+    key = ALIASES.get(str(name_or_path), str(name_or_path))
     if key in BUILTIN:
         text = (
             resources.files("pneutrack")
@@ -582,7 +506,8 @@ def load_scenario(name_or_path: str | Path, rig: RigParams | None = None) -> Sce
         p = Path(key)
         if not (p.suffix == ".toml" or p.exists()):
             raise ScenarioError(
-                f"unknown scenario {key!r}: allowed {', '.join(BUILTIN)} or a .toml file"
+                f"unknown scenario {key!r}: allowed {', '.join((*ALIASES, *BUILTIN))} "
+                "or a .toml file"
             )
         data = read_toml(p, "scenario file", ScenarioError)
         source = str(p)

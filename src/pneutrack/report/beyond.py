@@ -92,10 +92,7 @@ def beyond_lines(summary: ReproduceSummary) -> dict[str, tuple[tuple[str, str], 
         elif c.id == "proposed-transient-invariant":
             lines = _invariance(R)
         elif c.id == "p-large-errors":
-            cat = R.cat.figure(*P_STEPS)
-            lines = _against_p(
-                R, [(s.name, s.paper.compare_with) for s in cat if s.paper.compare_with]
-            )
+            lines = _against_p(R, R.same_references(P_STEPS, "proposed"))
         elif c.id.startswith("smaller-"):
             names = [s.name for s in R.cat.figure(c.figure, "proposed")]
             lines = _against_p(R, [(n, n) for n in names])

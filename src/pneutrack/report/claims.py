@@ -10,8 +10,9 @@ hard-coded but the paper's statements and the thresholds below.
 
 Runs are selected by their scenario's ``[paper]`` metadata (:mod:`pneutrack.scenarios`),
 never by name: a claim about Fig. 7 reads the scenarios whose figure is "Fig. 7(...)" with
-the controllers the paper shows on them; P on fig7a is compared with the proposed
-controller on the scenario its ``compare_with`` names; the interaction and diagnostic runs
+the controllers the paper shows on them; P is compared with the proposed controller on the
+same references (:meth:`~pneutrack.report.evidence.RunIndex.same_references`: fig8a is both
+Fig. 7(a) and Fig. 8(a)); the interaction and diagnostic runs
 are found by their group and variant and named by the scenario they were derived from.
 Step heights quoted in the prose are the scenarios' own.
 
@@ -55,8 +56,11 @@ from pneutrack.metrics import ErrorKey, RunMetrics
 from pneutrack.report.evidence import (
     Fmt,
     RunIndex,
+    baseline_explanation,
+    baseline_rows,
     demand_text,
     heights_text,
+    join_parts,
     mm,
     newton,
     pct,
@@ -65,6 +69,7 @@ from pneutrack.report.evidence import (
     transient_explanation,
     vibration_explanation,
 )
+from pneutrack.report.friction_study import study_text
 from pneutrack.report.summary import Claim, ReproduceSummary, RunRecord, Verdict, names_text
 
 __all__ = [
@@ -211,6 +216,11 @@ def _fig8_numbers(R: RunIndex) -> list[Claim]:
                 expl = vibration_explanation(R, names) if key == "e_x" or stat == "std" else ""
                 if not expl:
                     expl = transient_explanation(R, names)
+            if stat == "std":
+                rig = s.rig
+                expl = join_parts(
+                    expl, study_text(s.friction_study, PAPER_FACTOR, rig.F_c, rig.F_s)
+                )
             out.append(
                 _claim(
                     f"fig8-{stat}-{key}",
@@ -378,7 +388,7 @@ def _p_vibration(R: RunIndex) -> Claim:
 def _p_large_errors(R: RunIndex) -> Claim:
     fig, ctrl = P_STEPS
     claim = f"{fig}: the P controller leaves large errors in the transient and the steady state"
-    pairs = [(s.name, s.paper.compare_with) for s in R.cat.figure(*P_STEPS) if s.paper.compare_with]
+    pairs = R.same_references(P_STEPS, "proposed")
     p_text = names_text([n for n, _ in pairs])
     q_text = names_text([q for _, q in pairs])
     names = [(n, q) for n, q in pairs if (n, ctrl) in R.by and (q, "proposed") in R.by]
@@ -416,14 +426,15 @@ def _p_large_errors(R: RunIndex) -> Claim:
     verdict: Verdict = (
         "agrees" if ok_steady and ok_whole else ("partly" if ok_steady or ok_whole else "disagrees")
     )
+    rows += baseline_rows(R, list(dict.fromkeys(q for _, q in names)))
     expl = ""
     if verdict != "agrees":
         steps = R.names(PROPOSED_STEPS)
-        if not ok_whole:
-            expl += transient_explanation(R, steps) + " "
-        if not ok_steady:
-            expl += vibration_explanation(R, steps)
-    return _claim("p-large-errors", fig, claim, measure, verdict, rows, expl.strip())
+        expl = join_parts(
+            transient_explanation(R, steps) if not ok_whole else "",
+            vibration_explanation(R, steps) if not ok_steady else "",
+        )
+    return _claim("p-large-errors", fig, claim, measure, verdict, rows, expl)
 
 
 def _invariance(R: RunIndex) -> list[Claim]:
@@ -523,15 +534,15 @@ def _smaller_errors(R: RunIndex) -> list[Claim]:
                     )
                 )
         verdict: Verdict = "agrees" if n_ok == n_all else ("partly" if n_ok else "disagrees")
+        rows += baseline_rows(R, pairs)
         expl = ""
         if verdict != "agrees":
-            expl = transient_explanation(
-                R, [n for n in pairs if R.by[(n, "proposed")].metrics.steps]
+            expl = join_parts(
+                baseline_explanation(R, pairs, MUCH_SMALLER),
+                transient_explanation(R, [n for n in pairs if R.by[(n, "proposed")].metrics.steps]),
+                vibration_explanation(R, pairs),
             )
-            vib = vibration_explanation(R, pairs)
-            if vib:
-                expl += " " + vib
-        out.append(_claim(cid, fig, claim, measure, verdict, rows, expl.strip()))
+        out.append(_claim(cid, fig, claim, measure, verdict, rows, expl))
     return out
 
 

@@ -17,7 +17,7 @@ from typing import Protocol
 
 from pneutrack.lti import LinearSummary
 from pneutrack.metrics import ErrorStats, RunMetrics
-from pneutrack.report.summary import Catalogue, ReproduceSummary, RunRecord
+from pneutrack.report.summary import Catalogue, Claim, ReproduceSummary, RunRecord
 
 __all__ = [
     "Fmt",
@@ -111,6 +111,18 @@ class RunIndex:
         """Names of the scenarios of ``(figure, controller)``, in the paper's order."""
         return [s.name for s in self.cat.figure(*figure)]
 
+    def same_references(self, figure: tuple[str, str], other: str) -> list[tuple[str, str]]:
+        """(scenario of ``figure``, scenario with its references on which the paper shows the
+        controller ``other``) for every scenario of ``(figure, controller)`` that has one:
+        the scenario itself when one of its figures shows ``other`` (fig8a is Fig. 7(a) with
+        P and Fig. 8(a) with the proposed controller), else its ``compare_with``."""
+        out = []
+        for s in self.cat.figure(*figure):
+            q = self.cat.same_references(s, other)
+            if q is not None:
+                out.append((s.name, q.name))
+        return out
+
     def diagnostic(
         self, names: Sequence[str], *, anti_windup: bool = False, viscous_only: bool = False
     ) -> RunRecord | None:
@@ -181,6 +193,85 @@ def demand_text(lin: LinearSummary, hF: float, hx: float) -> str:
     return (
         f"{lin.u_a_per_N * abs(hF):.1f} V on u_a for the force step alone and "
         f"{lin.u_b_per_m * abs(hx):.1f} V on u_b for the position step alone"
+    )
+
+
+PART = "\n\n"
+"""Separates the parts of an explanation (:func:`join_parts`): a part that an earlier claim
+already explained is rendered once and linked (:func:`written_once`)."""
+
+
+def join_parts(*parts: str) -> str:
+    """An explanation of the non-empty ``parts``, each kept whole (:data:`PART`)."""
+    return PART.join(p.strip() for p in parts if p.strip())
+
+
+def written_once(claims: Sequence[Claim]) -> dict[str, list[tuple[str, Claim | None]]]:
+    """Claim id -> its explanation's parts, each with None where it is written, or the
+    earlier claim that wrote the same part (where a report links to it instead)."""
+    first: dict[str, Claim] = {}
+    out: dict[str, list[tuple[str, Claim | None]]] = {}
+    for c in claims:
+        items: list[tuple[str, Claim | None]] = []
+        for part in c.explanation.split(PART) if c.explanation else ():
+            if part.strip():
+                f = first.setdefault(part.strip(), c)
+                items.append((part.strip(), None if f is c else f))
+        out[c.id] = items
+    return out
+
+
+BASELINE = "paper plant, linear, unsaturated"
+"""The label of the baseline: the scenario on the paper's own linear model (H(s) of Eq. 11
+with the sampled controller, no saturation, no Coulomb friction or stiction, no noise)."""
+
+
+def baseline_ratios(R: RunIndex, name: str) -> tuple[float, float] | None:
+    """Whole-run RMS ratios proposed / P (e_f, e_x) of scenario ``name`` on the baseline
+    (:data:`BASELINE`); None when the summary has no baseline for it."""
+    row = R.s.baseline.get(name, {})
+    p, q = row.get("p"), row.get("proposed")
+    if p is None or q is None or not p.rms_e_f or not p.rms_e_x:
+        return None
+    return q.rms_e_f / p.rms_e_f, q.rms_e_x / p.rms_e_x
+
+
+def baseline_rows(R: RunIndex, names: Sequence[str]) -> list[tuple[str, str]]:
+    """A claim's evidence rows of the baseline: proposed against P per scenario of ``names``."""
+    rows = []
+    for n in names:
+        row = R.s.baseline.get(n, {})
+        p, q, ratio = row.get("p"), row.get("proposed"), baseline_ratios(R, n)
+        if p is None or q is None or ratio is None:
+            continue
+        rows.append(
+            (
+                f"{n} whole-run RMS, {BASELINE}",
+                f"e_x proposed {mm(q.rms_e_x)} vs P {mm(p.rms_e_x)} (ratio {ratio[1]:.2f}); "
+                f"e_f {newton(q.rms_e_f)} vs {newton(p.rms_e_f)} (ratio {ratio[0]:.2f})",
+            )
+        )
+    return rows
+
+
+def baseline_explanation(R: RunIndex, names: Sequence[str], limit: float) -> str:
+    """Why a ratio threshold is missed when the paper's own linear model misses it too."""
+    over = []
+    for n in names:
+        ratio = baseline_ratios(R, n)
+        if ratio is None:
+            continue
+        over += [
+            f"{n} {k} {v:.2f}" for k, v in zip(("e_f", "e_x"), ratio, strict=True) if v > limit
+        ]
+    if not over:
+        return ""
+    return (
+        f"The threshold is out of reach of the paper's own model: on the {BASELINE} loop "
+        f"(H(s) of Eq. 11 with the same sampled controllers) the ratios are already above "
+        f"{limit:g} ({'; '.join(over)}). The type-3 reference model's overshoot costs the "
+        "proposed controller RMS during every step (docs/derivations.md), so the rig's "
+        "ratios are to be read against these, not against the threshold alone."
     )
 
 

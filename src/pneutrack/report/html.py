@@ -17,12 +17,15 @@ from pathlib import Path
 
 from pneutrack import __version__
 from pneutrack.report.beyond import NOT_IN_VERDICT, beyond_lines
+from pneutrack.report.evidence import written_once
+from pneutrack.report.friction_study import FRICTION_HEADER, FRICTION_NOTE, friction_rows
 from pneutrack.report.markdown import (
     HEADER,
     INTERACTION_HEADER,
     INVARIANCE_HEADER,
     VERDICT_MARK,
     beyond_note,
+    interaction_base,
     interaction_rows,
     invariance_rows,
     metrics_rows,
@@ -117,8 +120,25 @@ def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return f'<div class="scroll">{tbl}</div>'
 
 
+def _why(parts: Sequence[tuple[str, Claim | None]]) -> str:
+    """A claim's explanation: each part written where it first appears, linked after."""
+    if not parts:
+        return ""
+    shown = []
+    for text, first in parts:
+        if first is None:
+            shown.append(_e(text))
+        else:
+            shown.append(
+                f'<span class="muted">As explained under <a href="#claim-{_e(first.id)}">'
+                f"{_e(first.claim)}</a>.</span>"
+            )
+    return "<p><b>Why:</b> " + "</p><p>".join(shown) + "</p>"
+
+
 def _claims(claims: Sequence[Claim], extra: Mapping[str, Sequence[tuple[str, str]]]) -> str:
     out = []
+    why = written_once(claims)
     for c in claims:
         cls = c.verdict.replace(" ", "-")
         vals = "".join(f"<li>{_e(k)}: {_e(v)}</li>" for k, v in c.values)
@@ -126,7 +146,7 @@ def _claims(claims: Sequence[Claim], extra: Mapping[str, Sequence[tuple[str, str
         if c.id in extra:
             more = "".join(f"<li>{_e(k)}: {_e(v)}</li>" for k, v in extra[c.id])
             beyond = f'<p class="muted beyond">{_e(NOT_IN_VERDICT)}:</p><ul>{more}</ul>'
-        expl = f"<p><b>Why:</b> {_e(c.explanation)}</p>" if c.explanation else ""
+        expl = _why(why[c.id])
         out.append(
             f'<div class="claim {cls}" id="claim-{_e(c.id)}"><p><span class="verdict">'
             f"{_e(VERDICT_MARK[c.verdict])}</span> — {_e(c.claim)}</p>"
@@ -151,6 +171,7 @@ def render_html(summary: ReproduceSummary, out: str | Path) -> str:
     toc = [("claims", "The paper's claims"), ("metrics", "Metrics")]
     toc += [("interaction", "Interaction")] if summary.interaction else []
     toc += [("invariance", "Transient invariance")] if summary.transient_invariance else []
+    toc += [("friction", "Friction study")] if summary.friction_study else []
     toc += [("figures", "Scenarios"), ("design", "Controllers and decoupling")]
     scen_links = " · ".join(f'<a href="#sc-{_e(n)}">{_e(n)}</a>' for n in seen)
     nav = "".join(f'<li><a href="#{a}">{_e(t)}</a></li>' for a, t in toc)
@@ -181,7 +202,8 @@ def render_html(summary: ReproduceSummary, out: str | Path) -> str:
         parts += [
             '<h2 id="interaction">Interaction</h2>',
             '<p class="muted">The paper\'s steps change both references at once; the '
-            "interaction is measured on fig7a's force step alone and its position step alone: "
+            f"interaction is measured on {_e(interaction_base(runs))}'s force step alone and its "
+            "position step alone: "
             "the largest error of the channel whose reference is held.</p>",
             table(INTERACTION_HEADER, interaction_rows(summary)),
         ]
@@ -190,9 +212,18 @@ def render_html(summary: ReproduceSummary, out: str | Path) -> str:
             '<h2 id="invariance">Transient invariance</h2>',
             table(INVARIANCE_HEADER, invariance_rows(summary)),
         ]
+    if summary.friction_study:
+        parts += [
+            '<h2 id="friction">Friction study</h2>',
+            f"<p>{_e(FRICTION_NOTE)}</p>",
+            _img(out / "figures" / "friction.png", "steady errors against friction",
+                 "fig8a with the paper's proposed controller; true errors solid, measured "
+                 "dotted; the paper's 0.2 mm and 2.3 N dashed."),
+            table(FRICTION_HEADER, friction_rows(summary.friction_study)),
+        ]  # fmt: skip
     parts.append('<h2 id="figures">Scenarios</h2>')
     for name, first in seen.items():
-        fig = first.scenario.paper.figure or first.group
+        fig = first.scenario.paper.figures_text or first.group
         parts.append(f'<h3 id="sc-{_e(name)}">{_e(name)} <span class="muted">{_e(fig)}</span></h3>')
         parts.append(
             _img(out / name / "overlay.png", f"{name}: every controller",

@@ -13,7 +13,9 @@ from typing import Literal
 
 from pneutrack.metrics import StepMetrics
 from pneutrack.report.beyond import NOT_IN_VERDICT, beyond_lines
-from pneutrack.report.summary import BEYOND, BEYOND_LABEL, ReproduceSummary, row_label
+from pneutrack.report.evidence import written_once
+from pneutrack.report.friction_study import FRICTION_HEADER, FRICTION_NOTE, friction_rows
+from pneutrack.report.summary import BEYOND, BEYOND_LABEL, ReproduceSummary, RunRecord, row_label
 from pneutrack.results import atomic_write_text
 
 __all__ = [
@@ -226,7 +228,7 @@ def markdown(summary: ReproduceSummary) -> str:
     ]
     if summary.interaction:
         lines += [
-            "## Interaction (single-channel step runs derived from fig7a)",
+            f"## Interaction (single-channel step runs derived from {interaction_base(runs)})",
             "",
             _md_table(INTERACTION_HEADER, interaction_rows(summary)),
             "",
@@ -236,6 +238,17 @@ def markdown(summary: ReproduceSummary) -> str:
             "## Transient invariance",
             "",
             _md_table(INVARIANCE_HEADER, invariance_rows(summary)),
+            "",
+        ]
+    if summary.friction_study:
+        lines += [
+            "## Friction study",
+            "",
+            FRICTION_NOTE,
+            "",
+            "![steady errors against friction](figures/friction.png)",
+            "",
+            _md_table(FRICTION_HEADER, friction_rows(summary.friction_study)),
             "",
         ]
     diag = [r for r in runs if r.group != "paper"]
@@ -248,6 +261,7 @@ def markdown(summary: ReproduceSummary) -> str:
         ]
     lines += ["## The paper's claims", ""]
     extra = beyond_lines(summary)
+    why = written_once(summary.claims)
     for c in summary.claims:
         lines.append(f"### {VERDICT_MARK[c.verdict]}: {c.claim}")
         lines.append("")
@@ -258,8 +272,9 @@ def markdown(summary: ReproduceSummary) -> str:
         if c.id in extra:
             lines += ["", f"*{NOT_IN_VERDICT}:*", ""]
             lines += [f"- {label}: {val}" for label, val in extra[c.id]]
-        if c.explanation:
-            lines += ["", f"*Why:* {c.explanation}"]
+        for i, (text, first) in enumerate(why[c.id]):
+            said = text if first is None else f"as explained under “{first.claim}” above."
+            lines += ["", (f"*Why:* {said}" if i == 0 else said)]
         lines.append("")
     lines += ["## Figures", ""]
     seen: list[str] = []
@@ -278,6 +293,13 @@ def markdown(summary: ReproduceSummary) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def interaction_base(runs: Sequence[RunRecord]) -> str:
+    """The scenario the interaction runs were derived from (fig8a), for their headings."""
+    return next(
+        (r.scenario.derived_from for r in runs if r.group == "interaction"), "the paper's steps"
+    )
 
 
 def beyond_note(markdown: bool = True) -> str:

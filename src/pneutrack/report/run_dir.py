@@ -420,7 +420,7 @@ def run_dir_metrics(run: RunDir, kept: JSONObject | None = None) -> RunDirMetric
     )
     return RunDirMetrics(
         m,
-        run.scenario.paper.figure,
+        run.scenario.paper.figure_for(str(man.get("controller", ""))),
         run.ended,
         run.partial,
         run.samples_planned,
@@ -564,7 +564,7 @@ def run_report(run: RunDir, metrics: RunDirMetrics, figure: str | None = None) -
         kind=run.kind,
         scenario=run.scenario.name,
         description=run.scenario.description,
-        paper_figure=run.scenario.paper.figure,
+        paper_figure=metrics.paper_figure,
         controller=metrics.metrics.controller,
         plant=metrics.metrics.plant,
         backend=run.backend,

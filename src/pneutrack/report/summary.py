@@ -31,10 +31,12 @@ from typing import Literal
 from pneutrack._types import CONTROLLERS, JSON
 from pneutrack.codec import Record, as_object, decode, to_json
 from pneutrack.errors import ParameterError
-from pneutrack.lti import LinearSummary
+from pneutrack.lti import LinearErrors, LinearSummary
 from pneutrack.metrics import InteractionMetrics, RunMetrics
+from pneutrack.paperinfo import figure_number
 from pneutrack.params import RigParams
-from pneutrack.scenarios import SCENARIOS, Scenario, load_scenario
+from pneutrack.report.friction_study import FrictionPoint
+from pneutrack.scenarios import ALIASES, SCENARIOS, Scenario, load_scenario
 
 __all__ = [
     "Verdict",
@@ -68,9 +70,12 @@ Group = Literal["paper", "interaction", "diagnostic"]
 """How a reproduction made a run: a paper scenario, an interaction half, a diagnostic."""
 
 
+_ORDER = (*ALIASES, *SCENARIOS)  # fig7a/b: the Fig. 7 scenarios of earlier trees
+
+
 def scenario_order(name: str) -> tuple[int, str]:
     """Builtins in the paper's order, then derived and user scenarios by name."""
-    return (SCENARIOS.index(name), "") if name in SCENARIOS else (len(SCENARIOS), name)
+    return (_ORDER.index(name), "") if name in _ORDER else (len(_ORDER), name)
 
 
 BEYOND = "proposed-beyond"
@@ -220,8 +225,9 @@ class RunRecord:
 
     @property
     def title(self) -> str:
-        """``name (figure)``, or the name when the scenario reproduces no figure."""
-        fig = self.scenario.paper.figure
+        """``name (figure)``, the figure that shows this run's controller on the scenario's
+        references (else every figure that shows them), or the name alone."""
+        fig = self.scenario.paper.figure_for(self.controller)
         return f"{self.name} ({fig})" if fig else self.name
 
     def to_dict(self) -> dict[str, JSON]:
@@ -230,8 +236,8 @@ class RunRecord:
             **self.metrics.to_dict(),
             "group": self.group,
             "variant": self.variant.to_dict(),
-            "paper_figure": self.scenario.paper.figure,
-            "paper_controllers": list(self.scenario.paper.controllers),
+            "paper_figure": self.scenario.paper.figure_for(self.controller),
+            "paper_controllers": list(self.scenario.paper.all_controllers),
         }
 
     @classmethod
@@ -423,6 +429,11 @@ class ReproduceSummary:
     interaction : mapping controller -> InteractionRecord
     transient_invariance : mapping controller -> Invariance
     linear : mapping controller -> LinearSummary
+    baseline : mapping scenario -> controller -> LinearErrors
+        The scenarios' RMS errors on the paper's own linear model (unsaturated, no
+        Coulomb friction): what a claim about error ratios is read against.
+    friction_study : tuple of FrictionPoint
+        fig8a's steady statistics over a grid of friction (:mod:`~pneutrack.report.friction_study`).
     claims : tuple of Claim
         Empty until :func:`pneutrack.report.claims.evaluate_claims` has judged the rest.
     """
@@ -432,6 +443,8 @@ class ReproduceSummary:
     interaction: Mapping[str, InteractionRecord] = field(default_factory=dict)
     transient_invariance: Mapping[str, Invariance] = field(default_factory=dict)
     linear: Mapping[str, LinearSummary] = field(default_factory=dict)
+    baseline: Mapping[str, Mapping[str, LinearErrors]] = field(default_factory=dict)
+    friction_study: tuple[FrictionPoint, ...] = ()
     claims: tuple[Claim, ...] = ()
 
     @property
@@ -446,6 +459,10 @@ class ReproduceSummary:
             "interaction": {c: i.to_dict() for c, i in self.interaction.items()},
             "transient_invariance": {c: v.to_dict() for c, v in self.transient_invariance.items()},
             "linear": {c: v.to_dict() for c, v in self.linear.items()},
+            "baseline": {
+                n: {c: v.to_dict() for c, v in row.items()} for n, row in self.baseline.items()
+            },
+            "friction_study": [p.to_dict() for p in self.friction_study],
             **self.rig.to_dict(),
             "claims": to_json(self.claims),
         }
@@ -466,18 +483,14 @@ class ReproduceSummary:
         def table(key: str) -> Mapping[str, JSON]:
             return as_object(obj.get(key, {}), f"{where}.{key}")
 
-        runs = obj.get("runs", [])
-        if not isinstance(runs, list):
-            raise ParameterError(f"{where}.runs: expected a list")
+        runs = _list(obj.get("runs", []), f"{where}.runs")
         records = []
         for i, r in enumerate(runs):
             name = as_object(r, f"{where}.runs[{i}]").get("scenario")
             if not isinstance(name, str):
                 raise ParameterError(f"{where}.runs[{i}].scenario = {name!r}: expected a name")
             records.append(RunRecord.from_dict(r, scenario(name), f"{where}.runs[{i}]"))
-        claims = obj.get("claims", [])
-        if not isinstance(claims, list):
-            raise ParameterError(f"{where}.claims: expected a list")
+        claims = _list(obj.get("claims", []), f"{where}.claims")
         w = where
         return cls(
             runs=tuple(records),
@@ -492,9 +505,26 @@ class ReproduceSummary:
             linear={
                 c: LinearSummary.from_dict(v, f"{w}.linear.{c}") for c, v in table("linear").items()
             },
+            baseline={
+                n: {
+                    c: LinearErrors.from_dict(v, f"{w}.baseline.{n}.{c}")
+                    for c, v in as_object(row, f"{w}.baseline.{n}").items()
+                }
+                for n, row in table("baseline").items()
+            },
+            friction_study=tuple(
+                FrictionPoint.from_dict(p, f"{w}.friction_study[{i}]")
+                for i, p in enumerate(_list(obj.get("friction_study", []), f"{w}.friction_study"))
+            ),
             rig=RigFigures.from_dict(obj, where),
             claims=tuple(Claim.from_dict(c, f"{w}.claims[{i}]") for i, c in enumerate(claims)),
         )
+
+
+def _list(v: JSON, where: str) -> list[JSON]:
+    if not isinstance(v, list):
+        raise ParameterError(f"{where}: expected a list")
+    return v
 
 
 @functools.cache
@@ -528,32 +558,37 @@ class Catalogue:
         return next((s for s in self.scenarios if s.name == name), None)
 
     def figure(self, group: str, controller: str | None = None) -> tuple[Scenario, ...]:
-        """The scenarios reproducing figure ``group`` ("Fig. 7"), optionally only those on
-        which the paper shows ``controller``."""
-        return tuple(
-            s
-            for s in self.scenarios
-            if s.paper.figure_group == group
-            and (controller is None or controller in s.paper.controllers)
-        )
+        """The scenarios whose references figure ``group`` ("Fig. 7") shows, optionally only
+        those on which it shows ``controller``."""
+        return tuple(s for s in self.scenarios if s.paper.shows(group, controller))
 
     def figures(self, controller: str) -> tuple[str, ...]:
         """The figures (without panel) on which the paper shows ``controller``, in order."""
         out: list[str] = []
         for s in self.scenarios:
-            g = s.paper.figure_group
-            if g and controller in s.paper.controllers and g not in out:
-                out.append(g)
-        return tuple(out)
+            for g in s.paper.figure_groups:
+                if g not in out and s.paper.shows(g, controller):
+                    out.append(g)
+        return tuple(sorted(out, key=figure_number))
 
     def step_figure(self, controller: str) -> str | None:
         """The figure of step scenarios that shows ``controller``; for a controller the paper
         shows on no step scenario, the first figure of step scenarios."""
-        steps = [s for s in self.scenarios if s.paper.figure_group and s.reference_kind == "steps"]
-        shown = [s.paper.figure_group for s in steps if controller in s.paper.controllers]
+        steps = [s for s in self.scenarios if s.paper.figure and s.reference_kind == "steps"]
+        groups = sorted({g for s in steps for g in s.paper.figure_groups}, key=figure_number)
+        shown = [g for g in groups if any(s.paper.shows(g, controller) for s in steps)]
         if shown:
             return shown[0]
-        return steps[0].paper.figure_group if steps else None
+        return groups[0] if groups else None
+
+    def same_references(self, s: Scenario, controller: str) -> Scenario | None:
+        """The scenario with the references of ``s`` on which the paper shows ``controller``:
+        ``s`` itself when one of its figures does, else its ``compare_with`` (trees written
+        when Figs. 7 and 8 were separate scenarios)."""
+        if controller in s.paper.all_controllers:
+            return s
+        other = self.get(s.paper.compare_with) if s.paper.compare_with else None
+        return other if other is not None and controller in other.paper.all_controllers else None
 
 
 def names_text(names: Sequence[str]) -> str:

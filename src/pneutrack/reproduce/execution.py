@@ -22,6 +22,7 @@ import numpy as np
 from pneutrack.errors import ParameterError, SimulationDiverged
 from pneutrack.metrics import run_metrics
 from pneutrack.params import RigParams
+from pneutrack.report.friction_study import FrictionPoint
 from pneutrack.report.summary import (
     ReproduceSummary,
     RunRecord,
@@ -29,9 +30,16 @@ from pneutrack.report.summary import (
     is_beyond,
     row_base,
 )
+from pneutrack.reproduce.friction_study import friction_point, study_frictions, study_scenario
 from pneutrack.reproduce.output import staged
 from pneutrack.reproduce.planning import RunSpec, plan
-from pneutrack.reproduce.summary import StepResponses, linear_loops, step_responses, summarize
+from pneutrack.reproduce.summary import (
+    StepResponses,
+    linear_baseline,
+    linear_loops,
+    step_responses,
+    summarize,
+)
 from pneutrack.results import SimResult, save_run, write_json
 
 if TYPE_CHECKING:
@@ -188,7 +196,7 @@ def execute(
             "scenario": spec.scenario.name,
             "group": spec.group,
             "viscous_only": spec.viscous_only,
-            "paper_figure": spec.scenario.paper.figure,
+            "paper_figure": spec.scenario.paper.figure_for(spec.controller),
         },
     )
     write_json(d / "metrics.json", record.to_dict())
@@ -306,6 +314,17 @@ def submit(pool: ProcessPoolExecutor | None, fn: Callable[..., R], *args: object
     return f
 
 
+def friction_figures(out: str, points: Sequence[FrictionPoint], rig: RigParams, svg: bool) -> str:
+    """``OUT/figures/friction.png``: the friction study (:mod:`pneutrack.report.friction_study`)."""
+    from pneutrack.report import figures as fg
+    from pneutrack.report.friction_study import friction_figure
+
+    d = Path(out) / "figures"
+    d.mkdir(parents=True, exist_ok=True)
+    fg.save(friction_figure(points, rig.paper.F_c, rig.friction.F_s), d / "friction", svg=svg)
+    return str(d / "friction.png")
+
+
 def write_reports(out: Path, summary: ReproduceSummary) -> None:
     """``OUT/metrics.json``, ``OUT/summary.md`` and ``OUT/report.html``."""
     from pneutrack.report.html import write_html
@@ -402,6 +421,13 @@ def _run_all(
             submit(ex, design_figures, str(outp), rig, design_controllers(rows), svg)
         ]
         lin_fut = submit(ex, linear_loops, rig, paper_controllers(rows))
+        paper_sc = list({s.scenario.name: s.scenario for s in specs if s.group == "paper"
+                         and s.scenario.paper.figure}.values())  # fmt: skip
+        base_fut = submit(ex, linear_baseline, rig, paper_controllers(rows), paper_sc)
+        frictions = [(sc, f) for sc in study_scenario(specs) for f in study_frictions(rig, plant)]
+        study = [
+            submit(ex, friction_point, rig, plant, *f, specs[0].seed, sc) for sc, f in frictions
+        ]
         left: dict[str, int] = {}
         for s in specs:
             left[s.scenario.name] = left.get(s.scenario.name, 0) + 1
@@ -422,20 +448,28 @@ def _run_all(
                     same = done_by.pop(name)
                     same.sort(key=lambda g: controller_order(g.spec.row))
                     results = {g.spec.row: g.result for g in same}
+                    sc = o.spec.scenario
+                    title = f"{name} ({sc.paper.label})" if sc.paper.label else name
                     side.append(
-                        submit(ex, overlay, str(outp), name, o.spec.title, results,
+                        submit(ex, overlay, str(outp), name, title, results,
                                o.spec.scenario.steady, svg)
                     )  # fmt: skip
         for sf in side:
             sf.result()
         linear = lin_fut.result()
+        baseline = base_fut.result()
+        points = tuple(f.result() for f in study)
+        if points:
+            friction_figures(str(outp), points, rig, svg)
     finally:
         if ex is not None:
             ex.shutdown(cancel_futures=True)
     order = {s.key: i for i, s in enumerate(specs)}
     outcomes.sort(key=lambda o: order[o.spec.key])
     responses = {o.record.key: o.responses for o in outcomes}
-    summary = summarize([o.record for o in outcomes], rig, lambda r: responses[r.key], linear)
+    summary = summarize(
+        [o.record for o in outcomes], rig, lambda r: responses[r.key], linear, baseline, points
+    )
     write_reports(outp, summary)
     return summary
 

@@ -44,7 +44,7 @@ __all__ = [
     "plan",
 ]
 
-INTERACTION_BASE = "fig7a"
+INTERACTION_BASE = "fig8a"
 """Step scenario whose single-channel halves measure the interaction."""
 
 DIAGNOSTIC_BASE = "fig8a"
@@ -104,8 +104,9 @@ class RunSpec:
 
     @property
     def title(self) -> str:
-        """``name (figure)``, or the name when the scenario reproduces no figure."""
-        fig = self.scenario.paper.figure
+        """``name (figure)`` (the figure that shows this run's controller), or the name when
+        the scenario reproduces no figure."""
+        fig = self.scenario.paper.figure_for(self.controller)
         return f"{self.scenario.name} ({fig})" if fig else self.scenario.name
 
 
@@ -194,11 +195,14 @@ def plan(
             raise ParameterError(f"controller {c!r} is given twice: give each once")
     if not names or not ctrls:
         raise ParameterError("nothing to run: give at least one scenario and one controller")
-    loaded = []
+    loaded: list[Scenario] = []
     for n in names:
         sc = load_scenario(n)
+        if any(s.source == sc.source for s in loaded):
+            continue  # fig7a and fig8a name one scenario: run it once
         sc = sc.with_duration(duration) if duration is not None else sc
         sc.check(rig)  # as cut: its length and its references, before any run starts
+        _refuse_same_references(sc, loaded)
         loaded.append(sc)
     specs = [_row(sc, c, plant, seed, "paper") for sc in loaded for c in ctrls]
     by_name = {sc.name: sc for sc in loaded}
@@ -228,6 +232,22 @@ def _row(sc: Scenario, row: str, plant: str, seed: int, group: Group) -> RunSpec
     )
     assert spec.row == row
     return spec
+
+
+def _refuse_same_references(sc: Scenario, loaded: Sequence[Scenario]) -> None:
+    """Two scenarios with the same references would be the same experiment run twice (a
+    reproduction runs each once, whatever figures show it): refuse the second."""
+
+    def key(s: Scenario) -> tuple[object, ...]:
+        return (s.duration, sorted(s.components, key=repr), s.steady)
+
+    for other in loaded:
+        if other.name != sc.name and key(other) == key(sc):  # one name: refused as such below
+            raise ScenarioError(
+                f"scenario {sc.name!r} ({sc.source}) has the references, duration and steady "
+                f"windows of {other.name!r} ({other.source}): give one of them (each experiment "
+                "runs once; its [paper] also lists the figures that show it)"
+            )
 
 
 def _refuse_shared_names(specs: Sequence[RunSpec]) -> None:

@@ -12,22 +12,27 @@ naming the file and the column.
 Trees written before scenarios carried their ``[paper]`` metadata (``compare_with``) and
 ``derived_from``: a builtin scenario's file gets the builtin's metadata when its figure and
 controllers are the builtin's, and an interaction or diagnostic run's scenario named
-``<builtin>-<suffix>`` gets ``derived_from = <builtin>`` (how those trees named them).
+``<builtin>-<suffix>`` gets ``derived_from = <builtin>`` (how those trees named them). Trees
+written when Figs. 7 and 8 were two scenarios (fig7a and fig8a with the same references)
+keep both; each gets the other as ``compare_with`` if it lacks it.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Collection
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from pneutrack.errors import ParameterError
 from pneutrack.params import RigParams, load_rig
+from pneutrack.report.friction_study import FrictionPoint
 from pneutrack.report.summary import Group, ReproduceSummary, RunRecord, controller_order
 from pneutrack.reproduce.execution import (
     design_controllers,
     design_figures,
+    friction_figures,
     overlay,
     pool,
     record_of,
@@ -38,7 +43,7 @@ from pneutrack.reproduce.execution import (
 from pneutrack.reproduce.planning import RunSpec
 from pneutrack.reproduce.summary import StepResponses, step_responses, summarize
 from pneutrack.results import LOG_REQUIRED, SimResult, read_json, read_log_csv, write_json
-from pneutrack.scenarios import SCENARIOS, Scenario, load_scenario
+from pneutrack.scenarios import ALIASES, SCENARIOS, Scenario, load_scenario
 
 __all__ = ["rebuild", "find_runs"]
 
@@ -54,14 +59,21 @@ def _group(v: object, where: str) -> Group:
     raise ParameterError(f"{where}: group = {v!r}, allowed 'paper', 'interaction', 'diagnostic'")
 
 
-def _with_metadata(sc: Scenario, group: str) -> Scenario:
-    """A scenario of a tree written before scenario metadata, with it (module docstring)."""
+def _with_metadata(sc: Scenario, group: str, names: Collection[str]) -> Scenario:
+    """A scenario of a tree written before scenario metadata, with it (module docstring);
+    ``names``: the scenarios of the tree."""
+    split = {**ALIASES, **{v: k for k, v in ALIASES.items()}}  # fig7a <-> fig8a
+    if sc.name in split and split[sc.name] in names:
+        # Trees that ran Figs. 7 and 8 as two scenarios: each names the other's references.
+        if group == "paper" and not sc.paper.compare_with and not sc.paper.also:
+            return replace(sc, paper=replace(sc.paper, compare_with=split[sc.name]))
+        return sc
     if sc.name in SCENARIOS:
         b = load_scenario(sc.name)
         old = (sc.paper.figure, sc.paper.controllers) == (b.paper.figure, b.paper.controllers)
         return replace(sc, paper=b.paper) if old and sc.paper != b.paper else sc
     if group != "paper" and not sc.derived_from:
-        base = next((b for b in SCENARIOS if sc.name.startswith(f"{b}-")), "")
+        base = next((b for b in (*SCENARIOS, *ALIASES) if sc.name.startswith(f"{b}-")), "")
         return replace(sc, derived_from=base) if base else sc
     return sc
 
@@ -76,7 +88,7 @@ class _Stored:
     record: RunRecord | None  # None: recompute from the log
 
 
-def _stored(d: Path, recompute: bool) -> _Stored:
+def _stored(d: Path, recompute: bool, names: Collection[str]) -> _Stored:
     man = read_json(d / "manifest.json")
     if not isinstance(man, dict):
         raise ParameterError(f"{str(d / 'manifest.json')!r}: not a JSON object")
@@ -84,7 +96,7 @@ def _stored(d: Path, recompute: bool) -> _Stored:
     stored = read_json(mpath) if mpath.exists() and not recompute else None
     src = stored if isinstance(stored, dict) else man
     group = _group(src.get("group", "paper"), str(mpath if stored is not None else d))
-    sc = _with_metadata(load_scenario(d / "scenario.toml"), group)
+    sc = _with_metadata(load_scenario(d / "scenario.toml"), group, names)
     # The row comes from what ran (controller, anti_windup, shaping, friction_comp), as the
     # reproduction named it (RunSpec.row): the row beyond the paper has all three options.
     spec = RunSpec(
@@ -146,7 +158,8 @@ def rebuild(
     if not dirs:
         raise ParameterError(f"{str(outp)!r} holds no run directory (*/*/manifest.json)")
     rig = load_rig(dirs[0] / "rig.toml")
-    stored = [_stored(d, recompute) for d in dirs]
+    names = {d.parent.name for d in dirs}
+    stored = [_stored(d, recompute, names) for d in dirs]
     ex = pool(jobs)
     loaded: dict[str, _Loaded] = {}
     try:
@@ -170,9 +183,26 @@ def rebuild(
         )
         return step_responses(res, r.metrics.steps)
 
-    summary = summarize(records, rig, responses)
+    points = _stored_study(outp)
+    if points and figures:
+        friction_figures(str(outp), points, rig, svg)
+    summary = summarize(records, rig, responses, friction_study=points)
     write_reports(outp, summary)
     return summary
+
+
+def _stored_study(out: Path) -> tuple[FrictionPoint, ...]:
+    """The friction study of the tree's ``metrics.json`` (it is not re-simulated); none
+    for a tree written before the study or without it."""
+    try:
+        data = read_json(out / "metrics.json")
+    except ParameterError:  # missing or unreadable: rewritten below, without a study
+        return ()
+    pts = data.get("friction_study", []) if isinstance(data, dict) else []
+    if not isinstance(pts, list):
+        raise ParameterError(f"{out / 'metrics.json'}: friction_study: expected a list")
+    where = f"{out / 'metrics.json'}: friction_study"
+    return tuple(FrictionPoint.from_dict(p, f"{where}[{i}]") for i, p in enumerate(pts))
 
 
 def _figures(

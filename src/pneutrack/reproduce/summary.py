@@ -18,8 +18,10 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 
+import numpy as np
+
 from pneutrack._types import Array
-from pneutrack.lti import LinearSummary
+from pneutrack.lti import LinearErrors, LinearSummary, forced_response
 from pneutrack.metrics import (
     StepLike,
     interaction_from_runs,
@@ -28,6 +30,7 @@ from pneutrack.metrics import (
 )
 from pneutrack.params import RigParams
 from pneutrack.report.claims import evaluate_claims
+from pneutrack.report.friction_study import FrictionPoint
 from pneutrack.report.summary import (
     Catalogue,
     InteractionRecord,
@@ -41,12 +44,15 @@ from pneutrack.report.summary import (
     scenario_order,
 )
 from pneutrack.results import SimResult
+from pneutrack.scenarios import Scenario
 
 __all__ = [
     "TRANSIENT_HORIZON",
     "StepResponses",
     "step_responses",
+    "linear_baseline",
     "linear_loops",
+    "paper_scenarios",
     "summarize",
 ]
 
@@ -73,9 +79,50 @@ def linear_loops(rig: RigParams, controllers: Sequence[str]) -> dict[str, Linear
     from pneutrack.scenarios import load_scenario
 
     d = design(rig)
-    fig7a = load_scenario("fig7a", rig)  # the paper's simultaneous steps (Figs. 7-8)
-    pair = (fig7a.step_heights("F")[0], fig7a.step_heights("x")[0])
+    steps = load_scenario("fig8a", rig)  # the paper's simultaneous steps (Figs. 7-8)
+    pair = (steps.step_heights("F")[0], steps.step_heights("x")[0])
     return {c: linear_summary(d, c, pair=pair) for c in controllers}
+
+
+def paper_scenarios(runs: Sequence[RunRecord]) -> list[Scenario]:
+    """The scenarios of the paper's figures among ``runs`` (each once), as run."""
+    by: dict[str, Scenario] = {}
+    for r in runs:
+        if r.group == "paper" and r.scenario.paper.figure:
+            by.setdefault(r.name, r.scenario)
+    return list(by.values())
+
+
+def linear_baseline(
+    rig: RigParams, controllers: Sequence[str], scenarios: Sequence[Scenario]
+) -> dict[str, dict[str, LinearErrors]]:
+    """Scenario -> controller -> RMS errors of the scenario's references on the paper's own
+    linear model (:class:`~pneutrack.lti.LinearErrors`): the sampled loop of H(s) with the
+    discrete controller, unsaturated, from the operating point."""
+    from pneutrack.design import design
+    from pneutrack.loops import sampled_closed_loop
+
+    d = design(rig)
+    Ts = rig.timing.Ts
+    loops = {c: sampled_closed_loop(d, c) for c in controllers}
+    out: dict[str, dict[str, LinearErrors]] = {}
+    for sc in scenarios:
+        t = np.arange(sc.n_samples(rig), dtype=np.float64) * Ts
+        r = sc.deviations(t)
+        steady = np.zeros(len(t), dtype=bool)
+        for a, b in sc.steady:
+            steady |= (t >= a) & (t <= b)
+        row = {}
+        for c, loop in loops.items():
+            e = r - forced_response(loop.A, loop.B, loop.C[:2], loop.D[:2], r)
+            rms = np.sqrt(np.mean(e**2, axis=0))
+            st = np.sqrt(np.mean(e[steady] ** 2, axis=0)) if steady.any() else (None, None)
+            row[c] = LinearErrors(
+                float(rms[0]), float(rms[1]),
+                None if st[0] is None else float(st[0]), None if st[1] is None else float(st[1]),
+            )  # fmt: skip
+        out[sc.name] = row
+    return out
 
 
 def _interaction(runs: Sequence[RunRecord], controller: str) -> InteractionRecord | None:
@@ -123,6 +170,8 @@ def summarize(
     rig: RigParams,
     responses: Callable[[RunRecord], StepResponses],
     linear: Mapping[str, LinearSummary] | None = None,
+    baseline: Mapping[str, Mapping[str, LinearErrors]] | None = None,
+    friction_study: Sequence[FrictionPoint] = (),
 ) -> ReproduceSummary:
     """The top-level summary: runs, interaction, transient invariance, linear loops, claims.
 
@@ -137,6 +186,10 @@ def summarize(
         the transient invariance compares.
     linear : mapping, optional
         :func:`linear_loops` per controller, computed when not given.
+    baseline : mapping, optional
+        :func:`linear_baseline` of the paper's scenarios, computed when not given.
+    friction_study : sequence of FrictionPoint
+        The friction study's points (:mod:`pneutrack.reproduce.friction_study`), if run.
     """
     ordered = tuple(
         sorted(runs, key=lambda r: (*scenario_order(r.name), controller_order(r.controller)))
@@ -147,13 +200,16 @@ def summarize(
     invariance = {
         c: v for c in ctrls if (v := _invariance(ordered, catalogue, c, responses)) is not None
     }
+    paper_ctrls = [c for c in ctrls if not is_beyond(c)]
+    if baseline is None:
+        baseline = linear_baseline(rig, paper_ctrls, paper_scenarios(ordered))
     summary = ReproduceSummary(
         runs=ordered,
         rig=RigFigures.of(rig),
         interaction=interaction,
         transient_invariance=invariance,
-        linear=dict(linear)
-        if linear is not None
-        else linear_loops(rig, [c for c in ctrls if not is_beyond(c)]),
+        linear=dict(linear) if linear is not None else linear_loops(rig, paper_ctrls),
+        baseline={n: dict(v) for n, v in baseline.items()},
+        friction_study=tuple(friction_study),
     )
     return replace(summary, claims=evaluate_claims(summary))
