@@ -325,12 +325,14 @@ def test_a_directory_without_a_run_is_written_without_force(tmp_path: Path) -> N
 
 
 def test_scenarios_lists_every_builtin_one_line_each(capsys: pytest.CaptureFixture[str]) -> None:
-    from pneutrack.scenarios import BUILTIN, load_scenario
+    from pneutrack.scenarios import ALIASES, BUILTIN, load_scenario
 
     assert main(["scenarios"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert [ln.split()[0] for ln in lines] == list(BUILTIN)
-    for ln, name in zip(lines, BUILTIN, strict=True):
+    assert [ln.split()[0] for ln in lines] == [*BUILTIN, *ALIASES]
+    assert max(map(len, lines)) <= 100
+    for ln, name in zip(lines, BUILTIN, strict=False):
         assert ln.endswith(load_scenario(name).description)
+    assert lines[-2].split()[:3] == ["fig7a", "=", "fig8a:"]
     assert main(["scenarios", "--names"]) == 0
     assert capsys.readouterr().out.split() == list(BUILTIN)

@@ -10,6 +10,7 @@ against the simulator called directly.
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -147,3 +148,34 @@ def test_an_explanation_part_is_written_once_and_linked_after() -> None:
     assert w["one"] == [(a, None)]
     assert w["two"] == [(b, None), (a, claims[0])]
     assert w["three"] == []
+
+
+def test_the_study_renders_in_both_reports(tmp_path: Path) -> None:
+    """The study's table parses as a Markdown table with a cell per header; the HTML has the
+    section, its entry in the table of contents, and the figure when it exists."""
+    from markdown_it import MarkdownIt
+
+    from pneutrack.report.html import render_html
+    from pneutrack.report.markdown import markdown
+    from pneutrack.report.summary import ReproduceSummary, RigFigures
+    from pneutrack.reproduce.execution import friction_figures
+
+    rig = RigParams()
+    pts = tuple(
+        FrictionPoint(Fc, Fs, 1e-5 * Fc, 0.26 + Fc / 50, 1e-5 * Fc + 1e-5, 1.05)
+        for Fc, Fs in study_frictions(rig, "rig")
+    )
+    s = ReproduceSummary(runs=(), rig=RigFigures.of(rig), friction_study=pts)
+    md = markdown(s)
+    assert "## Friction study" in md and "(figures/friction.png)" in md
+    part = md.split("## Friction study", 1)[1].split("\n## ", 1)[0]
+    tokens = MarkdownIt("commonmark").enable("table").parse(part)
+    heads = [t for t in tokens if t.type == "th_open"]
+    rows = [t for t in tokens if t.type == "tr_open"]
+    cells = [t for t in tokens if t.type == "td_open"]
+    assert len(heads) == 6 and len(rows) == 1 + len(pts) and len(cells) == 6 * len(pts)
+    friction_figures(str(tmp_path), pts, rig, svg=False)
+    assert (tmp_path / "figures" / "friction.png").stat().st_size > 5000
+    html = render_html(s, tmp_path)
+    assert '<a href="#friction">Friction study</a>' in html and '<h2 id="friction">' in html
+    assert 'alt="steady errors against friction"' in html

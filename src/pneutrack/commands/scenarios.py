@@ -13,7 +13,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pneutrack.scenarios import BUILTIN, load_scenario
+    from pneutrack.scenarios import ALIASES, BUILTIN, load_scenario
 
     width = max(map(len, BUILTIN))
     for name in BUILTIN:
@@ -22,4 +22,7 @@ def run(args: argparse.Namespace) -> int:
             continue
         sc = load_scenario(name)
         print(f"{name:<{width}}  {sc.duration:5.1f} s  {sc.description}")
+    if not args.names:  # the names alone list each experiment once
+        for alias, name in ALIASES.items():
+            print(f"{alias:<{width}}      = {name}: the same steps, one experiment, run once")
     return 0

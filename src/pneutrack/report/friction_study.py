@@ -134,7 +134,7 @@ def study_text(points: Sequence[FrictionPoint], factor: float, F_c: float, F_s: 
         for m in matches
     )
     text = (
-        f"The friction study (section Friction study) puts the paper's steady std e_x of "
+        f"The friction study (section Friction study: fig8a) puts the paper's steady std e_x of "
         f"{1e3 * PAPER_STD_E_X:g} mm at {at}; this rig has F_c {F_c:g} N, F_s {F_s:g} N."
     )
     if any(lo <= m.std_e_f <= hi for m in matches):
@@ -147,9 +147,10 @@ def study_text(points: Sequence[FrictionPoint], factor: float, F_c: float, F_s: 
     own = [p for p in points if abs(p.F_c - F_c) < 1e-9 and abs(p.F_s - F_s) < 1e-9]
     if own and lo <= own[0].std_e_f <= hi and own[0].std_e_x > factor * PAPER_STD_E_X:
         text += (
-            f" At this rig's friction std e_f ({own[0].std_e_f:.2f} N) is inside the band only "
-            f"because the friction is larger, which also makes std e_x {1e3 * own[0].std_e_x:.2f}"
-            " mm: the agreement of std e_f is a coincidence, not a reproduction."
+            f" At this rig's friction fig8a's std e_f ({own[0].std_e_f:.2f} N) is inside the "
+            "band only because the friction is larger, which also makes its std e_x "
+            f"{1e3 * own[0].std_e_x:.2f} mm: the agreement of std e_f is a coincidence, not a "
+            "reproduction."
         )
     return text
 
@@ -209,10 +210,16 @@ def friction_figure(points: Sequence[FrictionPoint], rig_F_c: float, rig_F_s: fl
     for ax, paper, unit in ((axes[0], 1e3 * PAPER_STD_E_X, "mm"), (axes[1], PAPER_STD_E_F, "N")):
         ax.axhline(paper, color="#222222", lw=1.0, ls="--", label=f"paper: {paper:g} {unit}")
         ax.axvline(rig_F_c, color="#888888", lw=0.8, ls="-.", label=f"this rig: F_c {rig_F_c:g} N")
-        ax.set_yscale("symlog", linthresh=paper / 4)
+        ax.set_yscale("log")  # every std is > 0: the sensors' noise alone gives some
     style_axes(axes[0], "steady std e_x [mm]", "fig8a, proposed: position", "F_c [N]")
     style_axes(axes[1], "steady std e_f [N]", "force", "F_c [N]")
-    axes[0].legend(fontsize=7, loc="upper left")
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
+
+    for ax in axes:
+        ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax.yaxis.set_minor_formatter(NullFormatter())
+    axes[0].legend(fontsize=7, loc="lower right")
     fig.suptitle(
         f"Friction study: steady errors against Coulomb friction (this rig: F_c {rig_F_c:g} N, "
         f"F_s {rig_F_s:g} N)",
