@@ -47,6 +47,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("metrics", frozenset({"metrics"})),
     ("report", frozenset({"report"})),
     ("orchestration", frozenset({"reproduce"})),
+    ("sweeps", frozenset({"sweep"})),
     ("command line", frozenset({"commands", "cli"})),
     ("entry point", frozenset({"__main__"})),
 )

@@ -33,6 +33,7 @@ COMMANDS = (
     "rig",
     "identify",
     "scenarios",
+    "sweep",
 )
 
 
