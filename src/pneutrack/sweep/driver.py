@@ -15,6 +15,7 @@ the batches written so far stay; running the same command again resumes.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -66,7 +67,7 @@ def connect(address: str | None, jobs: int):  # type: ignore[no-untyped-def]
                 f"--scheduler {address!r}: cannot reach the Dask scheduler ({exc})"
             ) from None
     cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                           dashboard_address=None)  # fmt: skip
+                           dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
     return Client(cluster)
 
 
@@ -142,8 +143,9 @@ def run_sweep(
             futs = {client.submit(run_batch, spec_f, rig_f, b, pure=False): b  # type: ignore[attr-defined]
                     for b in work}  # fmt: skip
             for f in as_completed(futs):
-                b = futs[f]
+                b = futs.pop(f)  # the last reference: the cluster frees the batch's result
                 write_batch(outp, spec, f.result(), b)
+                f.release()
                 finished += len(b)
                 if progress is not None:
                     progress(finished, spec.n)

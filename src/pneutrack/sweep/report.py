@@ -12,6 +12,7 @@ from __future__ import annotations
 import html
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -80,20 +81,27 @@ def _histograms(out: Path, spec: SweepSpec) -> bytes:
     scen = np.asarray(t.column("scenario").to_numpy(zero_copy_only=False))
     ok = np.asarray(t.column("status").to_numpy(zero_copy_only=False)) == "completed"
     nsc = len(spec.scenarios)
-    fig = new_figure(11, 2.3 * nsc + 0.6, top=1 - 0.45 / (2.3 * nsc + 0.6), bottom=0.12 / nsc)
+    fig = new_figure(11, 2.3 * nsc + 0.6, top=1 - 0.55 / (2.3 * nsc + 0.6), bottom=0.12 / nsc)
+    fig.subplots_adjust(wspace=0.35)
     axes = fig.subplots(nsc, len(MAIN), squeeze=False)
     for i, sc in enumerate(spec.scenarios):
         for j, (k, lab, s) in enumerate(MAIN):
             ax = axes[i][j]
             v_all = s * np.asarray(t.column(k).to_numpy(zero_copy_only=False), dtype=np.float64)
+            drawn = False
             for c in spec.controllers:
                 v = v_all[ok & (ctrl == c) & (scen == sc.name)]
                 v = v[np.isfinite(v)]
                 if v.size:
                     ax.hist(v, bins=30, histtype="step", color=COLORS.get(c, "#1f77b4"), label=c)
-            style_axes(ax, "samples" if j == 0 else "", f"{sc.name}: {lab}" if j == 0 else lab)
+                    drawn = True
+            style_axes(ax, f"{sc.name}: samples" if j == 0 else "", lab if i == 0 else None)
             ax.tick_params(labelsize=7)
-    axes[0][0].legend(fontsize=7)
+            if not drawn:  # e.g. no overshoot without a step, no steady window
+                ax.text(0.5, 0.5, "no value", transform=ax.transAxes, ha="center", fontsize=8)
+                ax.set_xticks([])
+                ax.set_yticks([])
+    _legend(fig, axes)
     fig.suptitle(f"Distribution of the metrics over {spec.n} samples (completed runs)", fontsize=10)
     return render(fig, ("png",))["png"]
 
@@ -119,9 +127,19 @@ def _envelopes(
                 ax.fill_between(t, scale * p[0, j], scale * p[2, j], color=col, alpha=0.25, lw=0)
                 ax.plot(t, scale * p[1, j], color=col, lw=1.0, label=f"{c}: median, 5-95 %")
                 style_axes(ax, lab, f"{sc.name}" if j == 0 else None, "t [s]")
-    axes[0][0].legend(fontsize=7)
+    _legend(fig, axes)
     fig.suptitle("Envelopes of the stored traces: median and 5-95 % band", fontsize=10)
     return render(fig, ("png",))["png"]
+
+
+def _legend(fig: Any, axes: Any) -> None:
+    """One legend of the controllers, from the first axes that drew any."""
+    for row in axes:
+        for ax in row:
+            handles, labels = ax.get_legend_handles_labels()
+            if handles:
+                ax.legend(handles, labels, fontsize=7)
+                return
 
 
 def render_report(
