@@ -22,7 +22,7 @@ from pneutrack._types import CONTROLLERS
 from pneutrack.commands.design import describe_design
 from pneutrack.design import Design, continuous_controller, design, realization_report, realize
 from pneutrack.discrete import build_controller
-from pneutrack.errors import DesignError
+from pneutrack.errors import DesignError, ParameterError
 from pneutrack.export import export_design
 from pneutrack.linear import H_eval, H_tf, linearize, plant_ss
 from pneutrack.loops import closed_loop, closed_loop_check, sampled_closed_loop
@@ -185,6 +185,31 @@ def test_H_YR_type_three(rig: RigParams) -> None:
         np.testing.assert_allclose((n2 - d2 * n0 / d0) / d0, 0.0, rtol=0, atol=1e-14)
         # BIBO stable: all poles in the open LHP.
         assert np.all(H.poles.real < 0)
+
+
+@pytest.mark.parametrize("factors", [(2.0, 5.0), (1.5, 10.0)])
+def test_other_J_factors_keep_the_identities_of_Eq27(factors: tuple[float, float]) -> None:
+    """[design] J_factor_F, J_factor_x (the paper's 3, 3): J's bandwidths change, and C1, C2
+    stay K (I - J)^-1 and (I - J)^-1 J Hm^-1; the loop still tracks (closed-loop check)."""
+    kF, kx = factors
+    rig = TABLE1.with_overrides(design={"J_factor_F": kF, "J_factor_x": kx})
+    d = design(rig)
+    np.testing.assert_allclose(d.J[0](S), kF * d.beta / (S + kF * d.beta), rtol=1e-12, atol=0)
+    c3 = (kx * d.alpha) ** (1.0 / 3.0)
+    np.testing.assert_allclose(d.J[1](S), kx * d.alpha / (S + c3) ** 3, rtol=1e-11, atol=0)
+    for i in range(2):
+        one_minus_J = 1.0 - d.J[i](S)
+        np.testing.assert_allclose(d.C1[i](S), d.K[i](S) / one_minus_J, rtol=1e-9, atol=0)
+        np.testing.assert_allclose(
+            d.C2[i](S), d.J[i](S) / (d.Hm[i](S) * one_minus_J), rtol=1e-9, atol=0
+        )
+    build_controller(rig, "proposed")  # verified by its closed-loop check
+
+
+def test_J_factors_outside_their_range_are_refused() -> None:
+    for v in (1.0, 0.5, 101.0):
+        with pytest.raises(ParameterError, match=r"J_factor_x = .* in \(1, 100\]"):
+            TABLE1.with_overrides(design={"J_factor_x": v})
 
 
 def test_K_is_Hm_inverse_H_YR_and_C1_C2_are_Eq27() -> None:

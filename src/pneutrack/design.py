@@ -187,7 +187,8 @@ def design(rig: RigParams) -> Design:
     Notes
     -----
     With g = eta (A1 + A2), e = eta k_p0, c = alpha^(1/3), c3 = (3 alpha)^(1/3),
-    q(s) = s^2 + 3 c s + 3 c^2 and q3(s) = s^2 + 3 c3 s + 3 c3^2::
+    q(s) = s^2 + 3 c s + 3 c^2 and q3(s) = s^2 + 3 c3 s + 3 c3^2 (the paper's J, with the
+    factors ``[design] J_factor_F = J_factor_x = 3``)::
 
         beta  = K_PF g k_qa,  alpha = K_PX g k_qb                               (28)
         Hm_a  = beta/(s+beta),    Hm_b = alpha/(s+c)^3                          (17, 28)
@@ -199,6 +200,11 @@ def design(rig: RigParams) -> Design:
         Cn21  = (K_PF/2)(k_qa/k_qb) (s+e)/s,   Cn22 =  (K_PX/2) N(s)/q(s)       (18)
         C1_a  = K_a (s+3beta)/s,               C1_b = K_b (s+c3)^3/(s q3)       (27)
         C2_a  = 3 (s+beta)/s,                  C2_b = 3 (s+c)^3/(s q3)          (27)
+
+    With other factors k_F, k_x (beyond the paper; ``pneutrack tune`` offers them), every 3
+    of J, C1 and C2 above becomes k_F on the force channel and k_x on the position channel,
+    and c3 = (k_x alpha)^(1/3): C1 = K (I - J)^-1 and C2 = (I - J)^-1 J Hm^-1 as before, since
+    (s + c3)^3 - k_x alpha = s q3(s) for any k_x.
 
     Cn follows from H^-1 = [[(s+e)/(2 g k_qa), -s N/(2 g k_qa)], [(s+e)/(2 g k_qb),
     s N/(2 g k_qb)]] and Hm (I - Hm)^-1 = diag(beta/s, alpha/(s q)); the plant's pole at
@@ -216,7 +222,8 @@ def design(rig: RigParams) -> Design:
     beta = dp.K_PF * gain * p.k_qa
     alpha = dp.K_PX * gain * p.k_qb
     c = alpha ** (1.0 / 3.0)
-    c3 = (3.0 * alpha) ** (1.0 / 3.0)
+    kF, kx = dp.J_factor_F, dp.J_factor_x  # the paper's 3 and 3 (Eq. 29)
+    c3 = (kx * alpha) ** (1.0 / 3.0)
     w = dp.omega_f
     for label, val in (("eta", p.eta), ("K_E", p.K_E), ("beta", beta), ("alpha", alpha)):
         if not (math.isfinite(val) and val > 0):
@@ -226,7 +233,7 @@ def design(rig: RigParams) -> Design:
     cube = pmul([1.0, c], [1.0, c], [1.0, c])  # (s + c)^3
     cube3 = pmul([1.0, c3], [1.0, c3], [1.0, c3])  # (s + c3)^3
     q = np.array([1.0, 3.0 * c, 3.0 * c * c])
-    sq3 = np.array([1.0, 3.0 * c3, 3.0 * c3 * c3, 0.0])  # (s+c3)^3 - 3 alpha, exact integrator
+    sq3 = np.array([1.0, 3.0 * c3, 3.0 * c3 * c3, 0.0])  # (s+c3)^3 - kx alpha, exact integrator
     den_a = pmul([1.0, beta], wf2)
     den_b = pmul(cube, wf2)
     h = den_a[1:].copy()
@@ -236,7 +243,7 @@ def design(rig: RigParams) -> Design:
     ratio = p.k_qa / p.k_qb
 
     Hm = (tf([beta], [1.0, beta]), tf([alpha], cube))
-    J = (tf([3.0 * beta], [1.0, 3.0 * beta]), tf([3.0 * alpha], cube3))
+    J = (tf([kF * beta], [1.0, kF * beta]), tf([kx * alpha], cube3))
     C_f = tf([w * w], wf2)
     H_YR = (tf(hlow, den_a), tf(glow, den_b))
     K = (tf(hlow, beta * wf2), tf(glow, alpha * wf2))
@@ -247,10 +254,10 @@ def design(rig: RigParams) -> Design:
         (tf(ka * ratio * np.array([1.0, e]), [1.0, 0.0]), tf(kb * Nc, q)),
     )
     C1 = (
-        tf(pmul(hlow, [1.0, 3.0 * beta]), pmul(beta * wf2, [1.0, 0.0])),
+        tf(pmul(hlow, [1.0, kF * beta]), pmul(beta * wf2, [1.0, 0.0])),
         tf(pmul(glow, cube3), pmul(alpha * wf2, sq3)),
     )
-    C2 = (tf([3.0, 3.0 * beta], [1.0, 0.0]), tf(3.0 * cube, sq3))
+    C2 = (tf([kF, kF * beta], [1.0, 0.0]), tf(kx * cube, sq3))
     d = Design(
         rig=rig,
         eta=p.eta,

@@ -239,9 +239,26 @@ class DesignParams(_Table):
     K_PF: float = field(default=0.0125, metadata=_doc("V/N", "force gain, Eq. (28)"))
     K_PX: float = field(default=200.0, metadata=_doc("V/m", "position gain, Eq. (28)"))
     omega_f: float = field(default=40.0, metadata=_doc("rad/s", "corner of C_f, Eq. (31)"))
+    J_factor_F: float = field(
+        default=3.0,
+        metadata=_doc(
+            "-", "bandwidth of J's force channel over Hm's, Eq. (29): J_a = k beta/(s + k beta); "
+            "the paper's 3 (other values go beyond the paper)",
+        ),
+    )  # fmt: skip
+    J_factor_x: float = field(
+        default=3.0,
+        metadata=_doc(
+            "-", "the same for J's position channel: J_b = k alpha/(s + (k alpha)^(1/3))^3; "
+            "the paper's 3",
+        ),
+    )  # fmt: skip
 
     def _check(self) -> None:
         self._positive("K_PF", "K_PX", "omega_f")
+        for n in ("J_factor_F", "J_factor_x"):
+            v = getattr(self, n)
+            require(self.TABLE, n, v, 1.0 < v <= 100.0, "in (1, 100]: J must be faster than Hm")
 
 
 @dataclass(frozen=True)
