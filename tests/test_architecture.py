@@ -48,6 +48,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("report", frozenset({"report"})),
     ("orchestration", frozenset({"reproduce"})),
     ("sweeps", frozenset({"sweep"})),
+    ("tuning", frozenset({"tune"})),
     ("command line", frozenset({"commands", "cli"})),
     ("entry point", frozenset({"__main__"})),
 )

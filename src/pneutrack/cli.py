@@ -34,6 +34,7 @@ COMMANDS = (
     "identify",
     "scenarios",
     "sweep",
+    "tune",
 )
 
 
