@@ -139,7 +139,7 @@ def test_a_directory_of_another_sweep_is_refused(
     before = sorted(p.name for p in local_run.rglob("*"))
     assert main(["sweep", str(spec), "--out", str(local_run), "--jobs", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and "holds another sweep" in err[-1]  # the announcement, the refusal
+    assert len(err) == 1 and "holds another sweep" in err[0]
     assert sorted(p.name for p in local_run.rglob("*")) == before
 
 
@@ -378,7 +378,7 @@ def test_an_unreachable_scheduler_is_one_line_and_starts_nothing(
     addr = f"tcp://127.0.0.1:{_free_port()}"
     assert main(["sweep", str(_spec_file(tmp_path)), "--out", str(out), "--scheduler", addr]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert "cannot reach the Dask scheduler" in err[-1] and len(err) == 2
+    assert len(err) == 1 and "cannot reach the Dask scheduler" in err[0]
     assert not out.exists()
 
 

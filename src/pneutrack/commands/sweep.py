@@ -47,10 +47,14 @@ def run(args: argparse.Namespace) -> int:
     jobs = args.jobs if args.jobs is not None else max(1, len(os.sched_getaffinity(0)))
     where = scheduler or ("this process" if jobs == 1 else f"a local Dask cluster of {jobs}")
     runs = spec.n * len(spec.scenarios) * len(spec.controllers)
-    print(f"pneutrack sweep: {spec.n} samples x {len(spec.scenarios)} scenario(s) x "
-          f"{len(spec.controllers)} controller(s) = {runs} runs on {where} -> {args.out}",
-          file=sys.stderr)  # fmt: skip
     t0 = time.perf_counter()
+
+    def announce(done: int) -> None:
+        # After the cluster is reached and --out accepted: a refusal is then the only line.
+        again = f" ({done} done before: resuming)" if done else ""
+        print(f"pneutrack sweep: {spec.n} samples x {len(spec.scenarios)} scenario(s) x "
+              f"{len(spec.controllers)} controller(s) = {runs} runs on {where}{again} -> "
+              f"{args.out}", file=sys.stderr)  # fmt: skip
 
     def progress(done: int, total: int) -> None:
         if args.quiet:
@@ -59,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"\r  {done}/{total} samples ({rate:.1f}/s)", end="", file=sys.stderr, flush=True)
 
     try:
-        res = run_sweep(spec, rig, args.out, jobs=jobs, scheduler=scheduler, progress=progress)
+        res = run_sweep(spec, rig, args.out, jobs=jobs, scheduler=scheduler, progress=progress,
+                        on_start=announce)  # fmt: skip
     except KeyboardInterrupt:
         print(f"\npneutrack sweep: interrupted; the finished batches are in {args.out}: run the "
               "same command again to resume", file=sys.stderr)  # fmt: skip

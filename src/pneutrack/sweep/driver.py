@@ -96,6 +96,7 @@ def run_sweep(
     scheduler: str | None = None,
     progress: Progress | None = None,
     client: object | None = None,
+    on_start: Callable[[int], None] | None = None,
 ) -> SweepRun:
     """Run (or resume) ``spec`` on the nominal ``rig`` into ``out`` (:mod:`pneutrack.sweep`).
 
@@ -109,6 +110,9 @@ def run_sweep(
         ``progress(done, total)`` after each batch written.
     client : distributed.Client, optional
         An existing client to run on (tests, notebooks).
+    on_start : callable, optional
+        ``on_start(done)`` once the cluster is reached and ``out`` accepted, before the
+        first sample runs (``done``: the samples an earlier run finished).
 
     Raises
     ------
@@ -129,6 +133,8 @@ def run_sweep(
         done = done_samples(outp)
         todo = [i for i in range(spec.n) if i not in done]
         work = batches(todo, spec.batch)
+        if on_start is not None:
+            on_start(len(done))
         finished = len(done)
         if client is None:
             for b in work:
