@@ -39,7 +39,11 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("closed loops", frozenset({"loops"})),
     ("robustness", frozenset({"robustness"})),
     ("robustness curves", frozenset({"robustness_curves"})),
-    ("reference shaping and friction compensation", frozenset({"shaping", "friction"})),
+    (
+        "reference shaping, friction compensation, anti-windup gain",
+        frozenset({"shaping", "friction", "antiwindup"}),
+    ),
+    ("controller file", frozenset({"controller_file"})),
     ("discrete controller", frozenset({"discrete"})),
     ("controller as data", frozenset({"export"})),
     ("running a loop", frozenset({"sim", "rig"})),
@@ -54,7 +58,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
 # run reads results, never the machinery that produced them.
 MACHINERY = (
     "plant", "linear", "sampled", "design", "loops", "robustness", "robustness_curves",
-    "shaping", "friction", "discrete",
+    "shaping", "friction", "antiwindup", "controller_file", "discrete",
 )  # fmt: skip
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset(
     {("metrics", m) for m in MACHINERY}

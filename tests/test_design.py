@@ -533,7 +533,10 @@ def test_internal_instability_is_refused(monkeypatch: pytest.MonkeyPatch) -> Non
 def test_export_design_shape(name: str) -> None:
     out = export_design(TABLE1, name, "tustin", False)
     out = json.loads(json.dumps(out))  # JSON ready
-    assert set(out) == {"controller", "inputs", "outputs", "continuous", "discrete", "derived"}
+    assert set(out) == {
+        "schema", "controller", "inputs", "outputs", "units", "operating_point", "continuous",
+        "discrete", "converters", "derived", "provenance",
+    }  # fmt: skip
     assert out["controller"] == name
     assert out["inputs"] == ["F_ref", "x_ref", "F", "x"]
     assert out["outputs"] == ["u_a", "u_b"]

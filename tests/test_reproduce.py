@@ -142,8 +142,9 @@ def test_the_row_beyond_the_paper_is_in_every_table_and_runs_with_its_options(
         assert man["controller"] == "proposed" and man["anti_windup"] is True
         assert man["shaping"]["rate_x"] > 0 and man["group"] in ("paper", "interaction")
         ctrl: Any = read_json(out / sc / BEYOND / "controller.json")
-        assert ctrl["anti_windup"] is True and ctrl["shaping"]["tau_x"] > 0
-        assert man["friction_comp"]["F_s"] > 0 and ctrl["friction_comp"]["F_s"] > 0
+        dis = ctrl["discrete"]  # a controller file (docs/controller-file.md)
+        assert dis["anti_windup"] is True and dis["shaping"]["tau_x"] > 0
+        assert man["friction_comp"]["F_s"] > 0 and dis["friction_comp"]["F_s"] > 0
     plain = read_json(out / "fig8a" / "proposed" / "manifest.json")
     assert plain["anti_windup"] is False and plain["shaping"] is None
     assert plain["friction_comp"] is None

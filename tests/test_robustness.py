@@ -303,7 +303,10 @@ def test_design_json_carries_both_plants(
     f = tmp_path / "d.json"
     assert main(["design", "--controller", "proposed", "--export", str(f)]) == 0
     out = capsys.readouterr().out
-    assert json.loads(f.read_text()) == data
+    exported = json.loads(f.read_text())
+    for d_ in (exported, data):  # written a moment apart
+        del d_["provenance"]["created_utc"]
+    assert exported == data
     # the text keeps the design's lines and appends the robustness section
     assert out.startswith(describe_design(TABLE1, "proposed") + "\n\nRobustness of 'proposed'")
 

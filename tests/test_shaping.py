@@ -4,6 +4,7 @@ pass-through, the same numbers in the simulator and the real-time loop."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -133,7 +134,7 @@ def test_the_design_export_carries_the_shaping_and_none_when_off() -> None:
     from pneutrack.export import export_design
 
     rig = RigParams()
-    on = export_design(rig, "proposed", shaping=True)["discrete"]
-    off = export_design(rig, "proposed")["discrete"]
-    assert on["shaping"] == ReferenceShaping.derive(rig, "proposed").to_dict()  # type: ignore[index]
-    assert off["shaping"] is None  # type: ignore[index]
+    on: Any = export_design(rig, "proposed", shaping=True)["discrete"]
+    off: Any = export_design(rig, "proposed")["discrete"]
+    assert on["shaping"] == ReferenceShaping.derive(rig, "proposed").to_dict()
+    assert off["shaping"] is None

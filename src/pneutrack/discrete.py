@@ -44,11 +44,14 @@ K. J. Astrom and B. Wittenmark, *Computer-Controlled Systems*, 3rd ed., Sec. 9.4
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from pneutrack._types import METHODS, Array
+from pneutrack.antiwindup import anti_windup_gain, feedback_subspace
+from pneutrack.controller_file import read_controller_file
 from pneutrack.design import check_name, design, discrete_realization
 from pneutrack.errors import DesignError
 from pneutrack.friction import FrictionCompensation, friction_override
@@ -63,6 +66,7 @@ __all__ = [
     "feedback_subspace",
     "build_controller",
     "check_friction_comp",
+    "load_controller",
 ]
 
 
@@ -252,79 +256,6 @@ def _step_packed_shaped(
     controller_step(S, n, mem[0], mem[3 : 3 + n], w, mem[1:3], mem[3 + n :])
 
 
-def feedback_subspace(A: Array, B_y: Array, rtol: float = 1e-10) -> Array:
-    """Orthonormal basis (n, r) of the controllable subspace of ``(A, B_y)``.
-
-    Block Krylov iteration with re-orthogonalization: each new block ``A V_k`` is
-    orthogonalized against the basis so far (twice, for round-off) and its directions
-    with a norm below ``rtol`` of the largest kept; the iteration stops when no new
-    direction appears. The subspace is A-invariant by construction.
-    """
-    n = A.shape[0]
-    if n == 0:
-        return np.zeros((0, 0))
-    scale = max(float(np.max(np.abs(B_y))), 1e-300)
-    basis = np.zeros((n, 0))
-    block = B_y / scale
-    for _ in range(n):
-        for _ in range(2):
-            block = block - basis @ (basis.T @ block)
-        if block.size == 0:
-            break
-        U, sv, _ = np.linalg.svd(block, full_matrices=False)
-        keep = sv > rtol * max(1.0, float(sv[0]) if sv.size else 0.0)
-        if not np.any(keep):
-            break
-        new = U[:, keep]
-        basis = np.hstack([basis, new])
-        if basis.shape[1] >= n:
-            break
-        block = A @ new
-    return basis[:, :n]
-
-
-def _kalman_gain(A: Array, C: Array) -> Array:
-    from scipy.linalg import solve_discrete_are
-
-    n = A.shape[0]
-    try:
-        P = solve_discrete_are(A.T, C.T, np.eye(n), np.eye(C.shape[0]))
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise DesignError(
-            f"anti-windup gain: (A, C) of the controller is not detectable ({exc})"
-        ) from None
-    return np.asarray(A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + np.eye(C.shape[0])))
-
-
-def anti_windup_gain(A: Array, C: Array, B_y: Array | None = None) -> Array:
-    """Observer gain L (n, 2) with ``A - L C`` Schur stable, on the feedback states only.
-
-    ``B_y`` (n, k) are the columns of B for the measured inputs; L then lies in the
-    controllable subspace of ``(A, B_y)`` (module docstring). ``None``: every state (the
-    steady-state Kalman gain of ``(A, C)``).
-
-    Raises
-    ------
-    DesignError
-        The feedback part is not detectable, or the states outside it (the prefilter)
-        are not stable, so no such gain exists.
-    """
-    n = A.shape[0]
-    if n == 0:
-        return np.zeros((0, C.shape[0]))
-    if B_y is None:
-        L = _kalman_gain(A, C)
-    else:
-        V = feedback_subspace(A, B_y)
-        if V.shape[1] == 0:
-            raise DesignError("anti-windup gain: no controller state is reached from (F, x)")
-        L = V @ _kalman_gain(V.T @ A @ V, C @ V)
-    rho = max(abs(np.linalg.eigvals(A - L @ C)))
-    if not rho < 1.0:
-        raise DesignError(f"anti-windup gain leaves A - L C with spectral radius {rho:.6g} >= 1")
-    return np.asarray(L, dtype=np.float64)
-
-
 @dataclass
 class StateSpaceController:
     """A sampled controller ``w -> u`` with saturation and optional anti-windup.
@@ -350,6 +281,9 @@ class StateSpaceController:
         Friction compensation (:mod:`pneutrack.friction`); None: off. Its override of the
         drive command reaches the feedback states through the anti-windup gain, which it
         therefore switches on.
+    gain : ndarray (n, 2), optional
+        The anti-windup gain L as given (a controller file's, :func:`load_controller`);
+        None: computed from (A, B, C) as above (zeros when neither option is on).
     """
 
     name: str
@@ -363,6 +297,7 @@ class StateSpaceController:
     method: str = "tustin"
     shaping: ReferenceShaping | None = None
     friction: FrictionCompensation | None = None
+    gain: Array | None = field(default=None, repr=False)
     L: Array = field(init=False, repr=False)
     S: Array = field(init=False, repr=False)
     _xc: Array = field(init=False, repr=False)
@@ -388,7 +323,10 @@ class StateSpaceController:
             raise DesignError(f"controller {self.name!r}: u_max = {self.u_max!r} must be > 0 V")
         self.A, self.B, self.C, self.D = A, B, C, D
         aw = self.anti_windup or self.friction is not None
-        self.L = anti_windup_gain(A, C, B[:, 2:4]) if (aw and n) else np.zeros((n, 2))
+        if self.gain is not None:
+            self.L = np.asarray(self.gain, dtype=np.float64).reshape(n, 2)
+        else:
+            self.L = anti_windup_gain(A, C, B[:, 2:4]) if (aw and n) else np.zeros((n, 2))
         S = np.zeros((n + 2, n + 4 + 2))
         S[:n, :n] = A
         S[:n, n : n + 4] = B
@@ -596,3 +534,13 @@ def build_controller(
             else (friction_comp if isinstance(friction_comp, FrictionCompensation) else None)
         ),
     )
+
+
+def load_controller(path: str | Path) -> StateSpaceController:
+    """The controller of a controller file (:mod:`pneutrack.controller_file`), with the
+    file's own gain L: it steps bit for bit as the controller the file was written from."""
+    f = read_controller_file(path)
+    return StateSpaceController(
+        f.name, f.A, f.B, f.C, f.D, f.Ts, f.u_max, f.anti_windup, f.method, f.shaping,
+        f.friction, gain=f.L,
+    )  # fmt: skip

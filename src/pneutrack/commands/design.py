@@ -19,7 +19,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_rig(p)
     add_controller(p, default="proposed")
     add_design_overrides(p)
-    p.add_argument("--export", metavar="FILE", help="write the design as JSON to FILE")
+    p.add_argument(
+        "--export",
+        metavar="FILE",
+        help="write the controller file (docs/controller-file.md; read by run --controller-file "
+        "and export --format c) to FILE, with the design's robustness added",
+    )
     p.add_argument(
         "--json",
         action="store_true",
@@ -167,7 +172,8 @@ def design_export(
 ) -> dict[str, Any]:
     """What ``--export`` writes and ``--json`` prints.
 
-    :func:`pneutrack.export.export_design` and ``"robustness": {"H": ..., "rig": ...}``,
+    The controller file of :func:`pneutrack.export.export_design` (``docs/controller-file.md``;
+    readers ignore the extra key) and ``"robustness": {"H": ..., "rig": ...}``,
     each a :class:`pneutrack.robustness.Robustness` as a dict (``{"error": ...}`` when the
     virtual rig has no equilibrium).
     """

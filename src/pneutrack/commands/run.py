@@ -49,6 +49,8 @@ if TYPE_CHECKING:
     from collections.abc import Callable
 
     from pneutrack._signals import StopRequest
+    from pneutrack._types import JsonDict
+    from pneutrack.discrete import StateSpaceController
     from pneutrack.params import RigParams
     from pneutrack.rig.interface import RigBackend
 
@@ -73,6 +75,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a builtin (fig7a ... fig10b, ident-hold ... ident-ramps) or a TOML file",
     )
     add_controller(p)
+    p.add_argument(
+        "--controller-file",
+        metavar="FILE",
+        default=None,
+        help="run the controller of a controller file (design --export, a run's "
+        "controller.json; docs/controller-file.md) instead of --controller and its options; "
+        "--rig must agree with its Ts, operating point, u_max and converters",
+    )
     add_rig(p)
     add_design_overrides(p)
     p.add_argument(
@@ -160,6 +170,42 @@ def make_backend(
     raise ParameterError(f"--backend {spec!r}: allowed sim, udp://HOST:PORT, nidaqmx")
 
 
+#: Options that choose the controller, which a controller file replaces.
+_CONTROLLER_OPTIONS = (
+    "--controller", "--anti-windup", "--shape-refs", "--friction-comp", "--method", "--K-PF",
+    "--K-PX", "--omega-f",
+)  # fmt: skip
+
+
+def controller_from_file(
+    args: argparse.Namespace, rig: RigParams
+) -> tuple[StateSpaceController, JsonDict]:
+    """The controller of ``--controller-file`` and the document to copy into the run
+    directory, checked against ``rig`` (:meth:`ControllerFile.check_rig`).
+
+    Raises
+    ------
+    ParameterError
+        An option that chooses the controller was given too, the file is refused, or it
+        was made for other Ts, operating point, u_max or converters than ``rig``'s.
+    """
+    from pneutrack.controller_file import read_controller_file
+    from pneutrack.discrete import load_controller
+    from pneutrack.errors import ParameterError
+
+    given = [
+        o for o in _CONTROLLER_OPTIONS
+        if any(a == o or a.startswith(o + "=") for a in args.argv)
+    ]  # fmt: skip
+    if given:
+        raise ParameterError(
+            f"--controller-file carries the controller and its options: drop {given[0]}"
+        )
+    f = read_controller_file(args.controller_file)
+    f.check_rig(rig)
+    return load_controller(args.controller_file), f.document
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the scenario; see the module docstring for files and exit codes.
 
@@ -190,6 +236,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
     from pneutrack.commands._common import load_rig_args, load_scenario_args
     from pneutrack.discrete import build_controller
     from pneutrack.errors import ParameterError
+    from pneutrack.export import controller_document
     from pneutrack.params import rig_to_toml
     from pneutrack.results import atomic_write_text, make_manifest, write_json
     from pneutrack.rig.clock import FakeClock, MonotonicClock, request_realtime_priority
@@ -207,10 +254,14 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
         raise ParameterError(f"--rt-priority {args.rt_priority}: allowed 1..99")
     refuse_previous_run(args)
     checkpoint()
-    ctrl = build_controller(
-        rig, args.controller, method=args.method, anti_windup=args.anti_windup,
-        shaping=args.shape_refs, friction_comp=args.friction_comp,
-    )  # fmt: skip
+    if args.controller_file is not None:
+        ctrl, ctrl_doc = controller_from_file(args, rig)
+    else:
+        ctrl = build_controller(
+            rig, args.controller, method=args.method, anti_windup=args.anti_windup,
+            shaping=args.shape_refs, friction_comp=args.friction_comp,
+        )  # fmt: skip
+        ctrl_doc = controller_document(ctrl, rig)
     checkpoint()
     backend = make_backend(
         args.backend, rig, seed=args.seed, fast=args.fast, n_samples=len(refs),
@@ -230,7 +281,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "rig.toml", rig_to_toml(rig))
         atomic_write_text(out / "scenario.toml", scenario.to_toml())
-        write_json(out / "controller.json", ctrl.to_dict())
+        write_json(out / "controller.json", ctrl_doc)
         clock = FakeClock() if args.fast else MonotonicClock()
         base = make_manifest(
             command=args.argv,
@@ -241,6 +292,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
                 "backend": args.backend,
                 "plant": "rig" if args.backend == "sim" else args.backend,
                 "controller": ctrl.name,
+                "controller_file": args.controller_file,
                 "anti_windup": ctrl.anti_windup,
                 "shaping": ctrl.shaping.to_dict() if ctrl.shaping is not None else None,
                 "friction_comp": ctrl.friction.to_dict() if ctrl.friction is not None else None,

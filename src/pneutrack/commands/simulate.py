@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
 
     from pneutrack.discrete import build_controller
     from pneutrack.errors import SimulationDiverged
+    from pneutrack.export import controller_document
     from pneutrack.plant import make_plant
     from pneutrack.results import save_run
     from pneutrack.sim import simulate
@@ -70,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         rig, args.controller, method=args.method, anti_windup=args.anti_windup,
         shaping=args.shape_refs, friction_comp=args.friction_comp,
     )  # fmt: skip
+    doc = controller_document(ctrl, rig)
     extra = {"scenario": scenario.name, "duration": scenario.duration, "ended": "completed"}
     try:
         result = simulate(plant, ctrl, scenario.references(rig), seed=args.seed)
@@ -78,14 +80,14 @@ def run(args: argparse.Namespace) -> int:
             take_over_out(args)
             save_run(
                 args.out, exc.partial, rig=rig, seed=args.seed, command=args.argv,
-                controller=ctrl.to_dict(), scenario_toml=scenario.to_toml(),
+                controller=doc, scenario_toml=scenario.to_toml(),
                 extra={**extra, "ended": f"diverged: {exc}"},
             )  # fmt: skip
         raise
     take_over_out(args)
     save_run(
         args.out, result, rig=rig, seed=args.seed, command=args.argv,
-        controller=ctrl.to_dict(), scenario_toml=scenario.to_toml(), extra=extra,
+        controller=doc, scenario_toml=scenario.to_toml(), extra=extra,
     )  # fmt: skip
     if args.no_report:
         print(f"{scenario.name} / {args.controller} / {args.plant}: {len(result)} samples -> "

@@ -162,6 +162,7 @@ def execute(
 
     A diverged run keeps its partial log; its metrics carry the divergence as ``status``.
     """
+    from pneutrack.export import controller_document
     from pneutrack.sim import simulate
 
     t0 = time.perf_counter()
@@ -182,7 +183,7 @@ def execute(
         rig=rig,
         seed=spec.seed,
         command=command,
-        controller=ctrl.to_dict(),
+        controller=controller_document(ctrl, rig),
         scenario_toml=spec.scenario.to_toml(),
         extra={
             "scenario": spec.scenario.name,
