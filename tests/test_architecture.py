@@ -46,6 +46,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("controller file", frozenset({"controller_file"})),
     ("discrete controller", frozenset({"discrete"})),
     ("controller as data", frozenset({"export"})),
+    ("C code", frozenset({"ccode"})),
     ("running a loop", frozenset({"sim", "rig"})),
     ("metrics", frozenset({"metrics"})),
     ("report", frozenset({"report"})),
@@ -58,7 +59,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
 # run reads results, never the machinery that produced them.
 MACHINERY = (
     "plant", "linear", "sampled", "design", "loops", "robustness", "robustness_curves",
-    "shaping", "friction", "antiwindup", "controller_file", "discrete",
+    "shaping", "friction", "antiwindup", "controller_file", "discrete", "ccode",
 )  # fmt: skip
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset(
     {("metrics", m) for m in MACHINERY}

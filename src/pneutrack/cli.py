@@ -28,6 +28,7 @@ COMMANDS = (
     "simulate",
     "linearize",
     "design",
+    "export",
     "run",
     "rig_server",
     "rig",

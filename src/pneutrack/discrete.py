@@ -51,7 +51,7 @@ from numba import njit
 
 from pneutrack._types import METHODS, Array
 from pneutrack.antiwindup import anti_windup_gain, feedback_subspace
-from pneutrack.controller_file import read_controller_file
+from pneutrack.controller_file import ControllerFile, read_controller_file
 from pneutrack.design import check_name, design, discrete_realization
 from pneutrack.errors import DesignError
 from pneutrack.friction import FrictionCompensation, friction_override
@@ -536,10 +536,17 @@ def build_controller(
     )
 
 
-def load_controller(path: str | Path) -> StateSpaceController:
-    """The controller of a controller file (:mod:`pneutrack.controller_file`), with the
-    file's own gain L: it steps bit for bit as the controller the file was written from."""
-    f = read_controller_file(path)
+def load_controller(path: str | Path | ControllerFile) -> StateSpaceController:
+    """The controller of a controller file (:mod:`pneutrack.controller_file`; a path, or
+    the file as read), with the file's own gain L: it steps bit for bit as the controller
+    the file was written from.
+
+    Raises
+    ------
+    ParameterError
+        The file is refused (:func:`~pneutrack.controller_file.parse_controller_file`).
+    """
+    f = path if isinstance(path, ControllerFile) else read_controller_file(path)
     return StateSpaceController(
         f.name, f.A, f.B, f.C, f.D, f.Ts, f.u_max, f.anti_windup, f.method, f.shaping,
         f.friction, gain=f.L,

@@ -11,6 +11,8 @@ from pneutrack._types import CONTROLLERS, METHODS, PLANTS
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from pneutrack._types import JsonDict
+    from pneutrack.discrete import StateSpaceController
     from pneutrack.params import RigParams
     from pneutrack.scenarios import Scenario
 
@@ -244,3 +246,62 @@ def take_over_out(args: argparse.Namespace) -> None:
     refuse_previous_run(args)
     if args.force:
         clear_run_dir(args.out)
+
+
+#: Options that choose the controller, which a controller file replaces.
+_CONTROLLER_OPTIONS = (
+    "--controller", "--anti-windup", "--shape-refs", "--friction-comp", "--method", "--K-PF",
+    "--K-PX", "--omega-f",
+)  # fmt: skip
+
+
+def controller_from_file(
+    args: argparse.Namespace, rig: RigParams
+) -> tuple[StateSpaceController, JsonDict]:
+    """The controller of ``--controller-file`` and the document to copy into the run
+    directory, checked against ``rig`` (:meth:`ControllerFile.check_rig`).
+
+    Raises
+    ------
+    ParameterError
+        An option that chooses the controller was given too, the file is refused, or it
+        was made for other Ts, operating point, u_max or converters than ``rig``'s.
+    """
+    from pneutrack.controller_file import read_controller_file
+    from pneutrack.discrete import load_controller
+    from pneutrack.errors import ParameterError
+
+    given = [
+        o for o in _CONTROLLER_OPTIONS
+        if any(a == o or a.startswith(o + "=") for a in args.argv)
+    ]  # fmt: skip
+    if given:
+        raise ParameterError(
+            f"--controller-file carries the controller and its options: drop {given[0]}"
+        )
+    f = read_controller_file(args.controller_file)
+    f.check_rig(rig)
+    return load_controller(f), f.document
+
+
+def controller_args(
+    args: argparse.Namespace, rig: RigParams
+) -> tuple[StateSpaceController, JsonDict]:
+    """The controller of ``--controller-file`` (:func:`controller_from_file`), or else of
+    ``--controller`` and its options built from ``rig``, with its controller file.
+
+    Raises
+    ------
+    PneutrackError
+        A refused file or option, or a design that fails its check.
+    """
+    from pneutrack.discrete import build_controller
+    from pneutrack.export import controller_document
+
+    if getattr(args, "controller_file", None) is not None:
+        return controller_from_file(args, rig)
+    ctrl = build_controller(
+        rig, args.controller, method=args.method, anti_windup=args.anti_windup,
+        shaping=args.shape_refs, friction_comp=args.friction_comp,
+    )  # fmt: skip
+    return ctrl, controller_document(ctrl, rig)

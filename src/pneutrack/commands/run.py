@@ -49,8 +49,6 @@ if TYPE_CHECKING:
     from collections.abc import Callable
 
     from pneutrack._signals import StopRequest
-    from pneutrack._types import JsonDict
-    from pneutrack.discrete import StateSpaceController
     from pneutrack.params import RigParams
     from pneutrack.rig.interface import RigBackend
 
@@ -170,42 +168,6 @@ def make_backend(
     raise ParameterError(f"--backend {spec!r}: allowed sim, udp://HOST:PORT, nidaqmx")
 
 
-#: Options that choose the controller, which a controller file replaces.
-_CONTROLLER_OPTIONS = (
-    "--controller", "--anti-windup", "--shape-refs", "--friction-comp", "--method", "--K-PF",
-    "--K-PX", "--omega-f",
-)  # fmt: skip
-
-
-def controller_from_file(
-    args: argparse.Namespace, rig: RigParams
-) -> tuple[StateSpaceController, JsonDict]:
-    """The controller of ``--controller-file`` and the document to copy into the run
-    directory, checked against ``rig`` (:meth:`ControllerFile.check_rig`).
-
-    Raises
-    ------
-    ParameterError
-        An option that chooses the controller was given too, the file is refused, or it
-        was made for other Ts, operating point, u_max or converters than ``rig``'s.
-    """
-    from pneutrack.controller_file import read_controller_file
-    from pneutrack.discrete import load_controller
-    from pneutrack.errors import ParameterError
-
-    given = [
-        o for o in _CONTROLLER_OPTIONS
-        if any(a == o or a.startswith(o + "=") for a in args.argv)
-    ]  # fmt: skip
-    if given:
-        raise ParameterError(
-            f"--controller-file carries the controller and its options: drop {given[0]}"
-        )
-    f = read_controller_file(args.controller_file)
-    f.check_rig(rig)
-    return load_controller(args.controller_file), f.document
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the scenario; see the module docstring for files and exit codes.
 
@@ -233,10 +195,8 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
     from pathlib import Path
 
     from pneutrack._types import LOOP_CHANNELS
-    from pneutrack.commands._common import load_rig_args, load_scenario_args
-    from pneutrack.discrete import build_controller
+    from pneutrack.commands._common import controller_args, load_rig_args, load_scenario_args
     from pneutrack.errors import ParameterError
-    from pneutrack.export import controller_document
     from pneutrack.params import rig_to_toml
     from pneutrack.results import atomic_write_text, make_manifest, write_json
     from pneutrack.rig.clock import FakeClock, MonotonicClock, request_realtime_priority
@@ -254,14 +214,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
         raise ParameterError(f"--rt-priority {args.rt_priority}: allowed 1..99")
     refuse_previous_run(args)
     checkpoint()
-    if args.controller_file is not None:
-        ctrl, ctrl_doc = controller_from_file(args, rig)
-    else:
-        ctrl = build_controller(
-            rig, args.controller, method=args.method, anti_windup=args.anti_windup,
-            shaping=args.shape_refs, friction_comp=args.friction_comp,
-        )  # fmt: skip
-        ctrl_doc = controller_document(ctrl, rig)
+    ctrl, ctrl_doc = controller_args(args, rig)
     checkpoint()
     backend = make_backend(
         args.backend, rig, seed=args.seed, fast=args.fast, n_samples=len(refs),

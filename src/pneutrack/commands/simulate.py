@@ -15,6 +15,7 @@ from pneutrack.commands._common import (
     add_out,
     add_plant,
     add_rig,
+    controller_args,
     load_rig_args,
     load_scenario_args,
     non_negative_int,
@@ -56,9 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from pneutrack.discrete import build_controller
     from pneutrack.errors import SimulationDiverged
-    from pneutrack.export import controller_document
     from pneutrack.plant import make_plant
     from pneutrack.results import save_run
     from pneutrack.sim import simulate
@@ -67,11 +66,7 @@ def run(args: argparse.Namespace) -> int:
     rig = load_rig_args(args)
     scenario = load_scenario_args(args, rig)
     plant = make_plant(rig, args.plant)
-    ctrl = build_controller(
-        rig, args.controller, method=args.method, anti_windup=args.anti_windup,
-        shaping=args.shape_refs, friction_comp=args.friction_comp,
-    )  # fmt: skip
-    doc = controller_document(ctrl, rig)
+    ctrl, doc = controller_args(args, rig)
     extra = {"scenario": scenario.name, "duration": scenario.duration, "ended": "completed"}
     try:
         result = simulate(plant, ctrl, scenario.references(rig), seed=args.seed)
