@@ -1,15 +1,16 @@
 """The exported C code computes what the Python controller computes, compiled by the system cc.
 
-Per controller variant: ``simulate`` writes a run directory; ``export --format c
---controller-file`` of its ``controller.json`` writes the C code (double, and ``--float``)
-and ``vectors.csv`` of fig8a; ``main.c`` compiled with ``cc -std=c99`` replays both
-``vectors.csv`` and the run's whole ``log.csv`` (F_meas, x_meas, F_ref, x_ref in), and its
-u_a, u_b out must equal the valve centre plus the logged commands: to 1e-9 V in double,
-within :data:`pneutrack.ccode.FLOAT_BOUND_V` in float.
+Per controller variant: ``simulate`` writes a run directory of fig7b; ``export --format c
+--controller-file`` of its ``controller.json`` writes the C code (double, and ``--float``
+except with friction compensation) and ``vectors.csv`` of fig8a; ``main.c`` compiled with
+``cc -std=c99`` replays both ``vectors.csv`` and the run's whole ``log.csv`` (F_meas,
+x_meas, F_ref, x_ref in), and its u_a, u_b out must equal the valve centre plus the logged
+commands: to 1e-9 V in double, within :data:`pneutrack.ccode.FLOAT_BOUND_V` in float.
 """
 
 from __future__ import annotations
 
+import json
 import re
 import shutil
 import subprocess
@@ -27,7 +28,8 @@ pytestmark = [
     pytest.mark.skipif(CC is None, reason="no C compiler 'cc' (.ci/run installs gcc)"),
 ]
 
-#: (controller, options): every controller with and without anti-windup, and shaping.
+#: (controller, options): every controller with and without anti-windup, shaping, and
+#: friction compensation (double precision only).
 VARIANTS = [
     ("p", []),
     ("p", ["--anti-windup"]),
@@ -36,6 +38,7 @@ VARIANTS = [
     ("proposed", []),
     ("proposed", ["--anti-windup"]),
     ("proposed", ["--anti-windup", "--shape-refs"]),
+    ("proposed", ["--anti-windup", "--shape-refs", "--friction-comp"]),
 ]
 CENTRE = 5.0  # [V] the valve centre of Table 1's D/A (0-10 V)
 
@@ -64,19 +67,22 @@ def test_the_c_code_replays_vectors_and_a_simulate_log_as_python(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, opts: list[str]
 ) -> None:
     run = tmp_path / "run"
-    assert main(["simulate", "--scenario", "fig7b", "--duration", "1.5", "--controller", name,
+    fc = "--friction-comp" in opts
+    # friction compensation's pulses start 0.3 s after the position stands still (0.8 s)
+    T = "2.5" if fc else "1.5"
+    assert main(["simulate", "--scenario", "fig7b", "--duration", T, "--controller", name,
                  *opts, "--no-report", "--out", str(run)]) == 0  # fmt: skip
     worst: dict[str, float] = {}
-    for single in (False, True):
+    for single in (False,) if fc else (False, True):
         d = tmp_path / ("float" if single else "double")
         argv = ["export", "--format", "c", "--controller-file", str(run / "controller.json"),
-                "--duration", "1.5", "--out", str(d)]  # fmt: skip
+                "--duration", T, "--out", str(d)]  # fmt: skip
         assert main(argv + (["--float"] if single else [])) == 0
         exe = _compile(d)
         for csv in (d / "vectors.csv", run / "log.csv"):
             got = _replay(exe, csv)
             want = CENTRE + _columns(csv, ("u_a", "u_b"))
-            assert got.shape == want.shape == (1500, 2)
+            assert got.shape == want.shape == (round(float(T) * 1000), 2)
             if single:
                 np.testing.assert_allclose(got, want, rtol=0, atol=FLOAT_BOUND_V)
             else:
@@ -93,6 +99,9 @@ def test_the_c_code_replays_vectors_and_a_simulate_log_as_python(
             )
             assert bad.returncode == 1
     capsys.readouterr()
+    if fc:
+        man = json.loads((run / "manifest.json").read_text(encoding="utf-8"))
+        assert man["friction_comp"]["trials"] > 0  # the pulses were replayed
     # the log's commands saturate at some point, so the anti-windup path is exercised
     u = _columns(run / "log.csv", ("u_a", "u_b"))
     assert np.max(np.abs(u)) == 5.0 or "--shape-refs" in opts
@@ -112,12 +121,12 @@ def test_the_code_is_c99_with_the_api_and_nothing_beyond_math_h(tmp_path: Path) 
     assert {p.name for p in tmp_path.iterdir()} == {*C_FILES, "vectors.csv", "controller.json"}
 
 
-def test_friction_compensation_is_refused_in_one_line(
+def test_friction_compensation_in_float_is_refused_in_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     argv = ["export", "--format", "c", "--controller", "proposed", "--friction-comp",
-            "--out", str(tmp_path / "c")]  # fmt: skip
+            "--float", "--out", str(tmp_path / "c")]  # fmt: skip
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert "friction compensation" in err and "not ported to C" in err
+    assert "friction compensation" in err and "double precision only" in err
     assert len(err.splitlines()) == 1 and not (tmp_path / "c").exists()

@@ -20,8 +20,10 @@ the Python values to the bit; the tests hold it to 1e-9 V. ``single=True`` makes
 arithmetic and the state ``float`` (the interface stays ``double``): the tests bound its
 error (``FLOAT_BOUND_V``).
 
-Friction compensation (:mod:`pneutrack.friction`) is not ported: :func:`c_sources`
-refuses a controller that has it, in one line.
+Friction compensation (:mod:`pneutrack.friction`) is ported in double precision, as
+:func:`~pneutrack.friction.friction_override` on the same packed vector (its layout from
+that module); with ``single=True`` it is refused in one line, since its mode decisions
+(comparisons against one A/D count) in float would not follow Python's.
 """
 
 from __future__ import annotations
@@ -29,9 +31,11 @@ from __future__ import annotations
 import numpy as np
 
 from pneutrack import __version__
+from pneutrack import friction as _fr
 from pneutrack._types import Array
 from pneutrack.controller_file import ControllerFile
 from pneutrack.errors import ParameterError
+from pneutrack.friction import FC_LEN
 from pneutrack.shaping import _SH_A, _SH_P, _SH_RATE
 
 __all__ = ["C_FILES", "FLOAT_BOUND_V", "VECTOR_COLUMNS", "c_sources"]
@@ -68,12 +72,13 @@ def c_sources(f: ControllerFile, *, single: bool = False) -> dict[str, str]:
     Raises
     ------
     ParameterError
-        ``f`` has friction compensation, which the C code does not implement.
+        ``single`` and ``f`` has friction compensation (ported in double only).
     """
-    if f.friction is not None:
+    if f.friction is not None and single:
         raise ParameterError(
-            "export --format c: friction compensation (discrete.friction_comp) is not "
-            "ported to C; export the controller without --friction-comp"
+            "export --format c --float: friction compensation (discrete.friction_comp) is "
+            "ported in double precision only (its mode decisions in float would not follow "
+            "Python's); export without --float, or without --friction-comp"
         )
     n = f.order
     prov = f.document.get("provenance")
@@ -99,6 +104,8 @@ def _header(f: ControllerFile, single: bool, banner: str) -> str:
         if f.shaping is not None
         else ""
     )
+    if f.friction is not None:
+        shaper += f"    double fc[{FC_LEN}]; /* friction compensation: settings and state */\n"
     return f"""{banner}#ifndef PNEUTRACK_CONTROLLER_H
 #define PNEUTRACK_CONTROLLER_H
 
@@ -158,6 +165,14 @@ def _source(f: ControllerFile, n: int, single: bool, banner: str) -> str:
             "    }\n"
             "    s->sh_started = 0;\n"
         )
+    fc_call = ""
+    if f.friction is not None:
+        consts.append(_array("FC0", f.friction.state(f.Ts, f.u_max), single))
+        consts.append("".join(f"#define {c} {i}\n" for c, i in _fc_indices().items()))
+        shape_fn += _FRICTION
+        shape_init += f"    for (i = 0; i < {FC_LEN}; ++i) s->fc[i] = FC0[i];\n"
+        shape_call = "    raw_x = w[1];\n" + shape_call
+        fc_call = "    ptc_friction(s->fc, raw_x, w, v, c);\n"
     rows = ""
     if n:
         rows = """    for (i = 0; i < 2; ++i) {
@@ -186,7 +201,10 @@ def _source(f: ControllerFile, n: int, single: bool, banner: str) -> str:
     d1 = c[1] - v[1];
     for (i = 0; i < PTC_N; ++i) s->xc[i] = (nx[i] + Lm[i * 2] * d0) + Lm[i * 2 + 1] * d1;
 """
+    sat_in = "    c[0] = v[0];\n    c[1] = v[1];\n"
     locals_ = "    ptc_real w[4], v[2], c[2], acc;\n"
+    if f.friction is not None:
+        locals_ += "    double raw_x;\n"
     if n:
         locals_ += f"    ptc_real nx[{n}], d0, d1;\n"
     locals_ += "    int i, j;\n"
@@ -210,8 +228,8 @@ void ptc_step(ptc_state *s, const double y[2], const double r[2], double u[2])
     w[1] = (ptc_real)r[1] - X0;
     w[2] = (ptc_real)y[0] - F0;
     w[3] = (ptc_real)y[1] - X0;
-{shape_call}{rows}    for (i = 0; i < 2; ++i)
-        c[i] = v[i] > U_MAX ? U_MAX : (v[i] < -U_MAX ? -U_MAX : v[i]);
+{shape_call}{rows}{fc_call or sat_in}    for (i = 0; i < 2; ++i)
+        c[i] = c[i] > U_MAX ? U_MAX : (c[i] < -U_MAX ? -U_MAX : c[i]);
 {update}    u[0] = (double)(CENTRE + c[0]);
     u[1] = (double)(CENTRE + c[1]);
 }}
@@ -259,6 +277,138 @@ _SHAPE = """static void ptc_shape(ptc_state *s, ptc_real w[4])
         s->sh_s2[i] = s2;
         w[i] = r - z;
     }
+}
+"""
+
+
+def _fc_indices() -> dict[str, int]:
+    """The C names of the packed friction vector's indices, from :mod:`pneutrack.friction`
+    (the one home of its layout)."""
+    names = (
+        "_Q0", "_QMAX", "_GROWTH", "_BAND", "_BAND_EXIT", "_N_ENTER", "_REST", "_NAVG",
+        "_KQA", "_KQB", "_BMAX", "_AMP", "_LSB", "_UMAX", "FC_MODE", "_NCONST", "_RPREV",
+        "_STARTED", "_DIR", "_XPREV", "_HAS_XPREV", "_QP", "_QN", "_PHASE", "_NON", "_QT",
+        "_AT", "_SGN", "FC_TRIALS", "_XI", "_XN", "_XBUF",
+    )  # fmt: skip
+    return {"FC_" + n.removeprefix("_").removeprefix("FC_"): int(getattr(_fr, n)) for n in names}
+
+
+# pneutrack.friction.friction_override, operation for operation (double precision only).
+_FRICTION = """static double ptc_min(double a, double b) { return b < a ? b : a; }
+static double ptc_max(double a, double b) { return b > a ? b : a; }
+
+static void ptc_start_trial(double *fc, double q, double sgn, double a)
+{
+    fc[FC_QT] = q;
+    fc[FC_AT] = a;
+    fc[FC_SGN] = sgn;
+    fc[FC_NON] = q > 0.0 ? ceil(q / a - 1e-12) : 0.0;
+    fc[FC_PHASE] = 0.0;
+}
+
+static double ptc_x_mean(const double *fc, int navg)
+{
+    double sum = 0.0;
+    int i;
+    for (i = 0; i < navg; ++i) sum += fc[FC_XBUF + i];
+    return sum / navg;
+}
+
+static double ptc_pulse_value(const double *fc, int j)
+{
+    int non = (int)fc[FC_NON];
+    double q = fc[FC_QT], a = fc[FC_AT];
+    if (j < non) return fc[FC_SGN] * ptc_min(a, q - j * a);
+    if (j < 2 * non) return -fc[FC_SGN] * ptc_min(a, q - (j - non) * a);
+    return 0.0;
+}
+
+static void ptc_friction(double *fc, double raw_x, const double w[4], const double v[2],
+                         double c[2])
+{
+    double lsb = fc[FC_LSB], umax, kqa, kqb, bmax, alpha, ua, ub, b_lo, b_hi, a_now;
+    double trial_len, beta;
+    int navg = (int)fc[FC_NAVG], xi = (int)fc[FC_XI], i, j;
+    fc[FC_XBUF + xi] = w[3];
+    fc[FC_XI] = (xi + 1) % navg;
+    if (fc[FC_XN] < navg) fc[FC_XN] += 1.0;
+    if (fc[FC_STARTED] == 0.0 || raw_x != fc[FC_RPREV]) {
+        fc[FC_NCONST] = 0.0;
+        fc[FC_MODE] = 0.0;
+        fc[FC_PHASE] = -1.0;
+    } else {
+        fc[FC_NCONST] += 1.0;
+    }
+    fc[FC_RPREV] = raw_x;
+    fc[FC_STARTED] = 1.0;
+    umax = fc[FC_UMAX];
+    if (fc[FC_MODE] == 0.0
+        && (fabs(w[1] - raw_x) > 0.1 * lsb || fabs(v[0]) > umax || fabs(v[1]) > umax))
+        fc[FC_NCONST] = 0.0;
+    c[0] = v[0];
+    c[1] = v[1];
+    if (fc[FC_MODE] == 0.0 && fc[FC_NCONST] < fc[FC_N_ENTER]) return;
+    if (fc[FC_MODE] == 0.0) {
+        double lo = fc[FC_XBUF], hi = fc[FC_XBUF];
+        if (fc[FC_XN] < navg) return;
+        for (i = 1; i < navg; ++i) {
+            lo = ptc_min(lo, fc[FC_XBUF + i]);
+            hi = ptc_max(hi, fc[FC_XBUF + i]);
+        }
+        if (hi - lo > 1.01 * lsb || fabs(raw_x - ptc_x_mean(fc, navg)) <= fc[FC_BAND]) return;
+        fc[FC_MODE] = 1.0;
+        ptc_start_trial(fc, 0.0, 1.0, 1.0); /* a rest phase first */
+        fc[FC_HAS_XPREV] = 0.0;
+    }
+    kqa = fc[FC_KQA];
+    kqb = fc[FC_KQB];
+    bmax = fc[FC_BMAX];
+    alpha = 0.5 * (kqa * v[0] + kqb * v[1]);
+    ua = umax * kqa;
+    ub = umax * kqb;
+    b_lo = ptc_max(alpha - ua, -ub - alpha);
+    b_hi = ptc_min(alpha + ua, ub - alpha);
+    a_now = ptc_max(0.05, ptc_min(fc[FC_AMP], ptc_min(b_hi, -b_lo) / bmax));
+    trial_len = 2.0 * fc[FC_NON] + fc[FC_REST];
+    if (fc[FC_PHASE] < 0.0 || fc[FC_PHASE] >= trial_len) {
+        double xav = ptc_x_mean(fc, navg), e = raw_x - xav;
+        if (fc[FC_MODE] == 2.0 && fabs(e) > fc[FC_BAND_EXIT]) fc[FC_MODE] = 1.0;
+        if (fc[FC_MODE] == 1.0) {
+            if (fabs(e) <= fc[FC_BAND]) {
+                fc[FC_MODE] = 2.0;
+            } else {
+                double d = e > 0.0 ? 1.0 : -1.0;
+                int qd = d > 0.0 ? FC_QP : FC_QN, qo = d > 0.0 ? FC_QN : FC_QP;
+                if (fc[FC_HAS_XPREV] != 0.0) {
+                    double dx = xav - fc[FC_XPREV];
+                    int moved = fabs(dx) > 0.5 * lsb;
+                    if (fc[FC_DIR] == d) {
+                        if (!moved)
+                            fc[qd] = ptc_min(fc[qd] * fc[FC_GROWTH], fc[FC_QMAX]);
+                        else if (fabs(dx) < 0.3 * fabs(e))
+                            fc[qd] *= 1.03;
+                    } else if (fc[FC_DIR] == -d) {
+                        fc[qo] /= fc[FC_GROWTH];
+                    }
+                }
+                fc[FC_DIR] = d;
+                fc[FC_XPREV] = xav;
+                fc[FC_HAS_XPREV] = 1.0;
+                ptc_start_trial(fc, fc[qd], d, a_now);
+                fc[FC_TRIALS] += 1.0;
+            }
+        }
+        if (fc[FC_MODE] == 2.0) {
+            ptc_start_trial(fc, 0.0, 1.0, 1.0);
+            fc[FC_PHASE] = fc[FC_REST] - 1.0; /* one sample of rest, then decide again */
+        }
+    }
+    j = (int)fc[FC_PHASE];
+    beta = ptc_pulse_value(fc, j) * bmax;
+    fc[FC_PHASE] = j + 1.0;
+    beta = ptc_min(ptc_max(beta, b_lo), b_hi);
+    c[0] = (alpha - beta) / kqa;
+    c[1] = (alpha + beta) / kqb;
 }
 """
 
