@@ -4,7 +4,7 @@ A run directory holds everything needed to rebuild its report without re-running
 
     DIR/rig.toml        the complete rig (every table, SI)
     DIR/scenario.toml   the scenario as run (when there is one)
-    DIR/controller.json the discrete controller's matrices and settings
+    DIR/controller.json the controller file (docs/controller-file.md)
     DIR/log.csv         one row per control sample, columns of pneutrack._types.CHANNELS, SI
     DIR/manifest.json   version, command line, seed, plant, controller, how the run ended
 

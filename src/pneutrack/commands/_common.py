@@ -273,7 +273,7 @@ def controller_from_file(
 
     given = [
         o for o in _CONTROLLER_OPTIONS
-        if any(a == o or a.startswith(o + "=") for a in args.argv)
+        if any(a == o or a.startswith(o + "=") for a in getattr(args, "argv", ()))
     ]  # fmt: skip
     if given:
         raise ParameterError(
