@@ -45,10 +45,11 @@ C_FILES = ("pneutrack_controller.h", "pneutrack_controller.c", "main.c")
 #: Columns of ``vectors.csv``: a run's ``log.csv`` names, u about the valve centre [V]
 #: (written by :func:`pneutrack.results.log_csv_text`).
 VECTOR_COLUMNS = ("F_meas", "x_meas", "F_ref", "x_ref", "u_a", "u_b")
-#: Largest difference [V] between ``--float`` code and Python that the tests allow over
-#: the vectors of fig8a and a simulate log, for every controller with and without
-#: anti-windup and with shaping (``docs/controller-file.md`` gives the measured figures).
-FLOAT_BOUND_V = 1e-2
+#: Largest difference [V] between ``--float`` code and Python that the tests allow, for
+#: every controller with and without anti-windup and with shaping. Measured over every
+#: builtin scenario: at most 18 mV (proposed with anti-windup, ident-hold;
+#: ``docs/scripts/c_export_error.py``, the table in ``docs/controller-file.md``).
+FLOAT_BOUND_V = 0.025
 
 
 def _lit(x: float, single: bool) -> str:
