@@ -23,10 +23,8 @@ from pneutrack.ccode import C_FILES, FLOAT_BOUND_V
 from pneutrack.cli import main
 
 CC = shutil.which("cc")
-pytestmark = [
-    pytest.mark.integration,
-    pytest.mark.skipif(CC is None, reason="no C compiler 'cc' (.ci/run installs gcc)"),
-]
+#: On the tests that start the system compiler (.ci/run installs gcc).
+needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler 'cc' (.ci/run installs gcc)")
 
 #: (controller, options): every controller with and without anti-windup, shaping, and
 #: friction compensation (double precision only).
@@ -62,6 +60,8 @@ def _columns(csv: Path, names: tuple[str, ...]) -> np.ndarray:
     return data[:, [header.index(n) for n in names]]
 
 
+@pytest.mark.integration
+@needs_cc
 @pytest.mark.parametrize(("name", "opts"), VARIANTS, ids=lambda v: "-".join(v) if v else "")
 def test_the_c_code_replays_vectors_and_a_simulate_log_as_python(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, opts: list[str]
