@@ -62,7 +62,7 @@ def _columns(csv: Path, names: tuple[str, ...]) -> np.ndarray:
 
 @pytest.mark.integration
 @needs_cc
-@pytest.mark.parametrize(("name", "opts"), VARIANTS, ids=lambda v: "-".join(v) if v else "")
+@pytest.mark.parametrize(("name", "opts"), VARIANTS, ids=[" ".join([n, *o]) for n, o in VARIANTS])
 def test_the_c_code_replays_vectors_and_a_simulate_log_as_python(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, opts: list[str]
 ) -> None:
