@@ -40,9 +40,14 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("closed loops", frozenset({"loops"})),
     ("robustness", frozenset({"robustness"})),
     ("robustness curves", frozenset({"robustness_curves"})),
-    ("reference shaping and friction compensation", frozenset({"shaping", "friction"})),
+    (
+        "reference shaping, friction compensation, anti-windup gain",
+        frozenset({"shaping", "friction", "antiwindup"}),
+    ),
+    ("controller file", frozenset({"controller_file"})),
     ("discrete controller", frozenset({"discrete"})),
     ("controller as data", frozenset({"export"})),
+    ("C code", frozenset({"ccode"})),
     ("running a loop", frozenset({"sim", "rig"})),
     ("metrics", frozenset({"metrics"})),
     ("report", frozenset({"report"})),
@@ -57,7 +62,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
 # run reads results, never the machinery that produced them.
 MACHINERY = (
     "plant", "linear", "sampled", "design", "loops", "robustness", "robustness_curves",
-    "shaping", "friction", "discrete",
+    "shaping", "friction", "antiwindup", "controller_file", "discrete", "ccode",
 )  # fmt: skip
 FORBIDDEN: frozenset[tuple[str, str]] = frozenset(
     {("metrics", m) for m in MACHINERY}

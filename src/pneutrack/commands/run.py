@@ -73,6 +73,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a builtin (fig7a ... fig10b, ident-hold ... ident-ramps) or a TOML file",
     )
     add_controller(p)
+    p.add_argument(
+        "--controller-file",
+        metavar="FILE",
+        default=None,
+        help="run the controller of a controller file (design --export, a run's "
+        "controller.json; docs/controller-file.md) instead of --controller and its options; "
+        "--rig must agree with its Ts, operating point, u_max and converters",
+    )
     add_rig(p)
     add_design_overrides(p)
     p.add_argument(
@@ -187,8 +195,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
     from pathlib import Path
 
     from pneutrack._types import LOOP_CHANNELS
-    from pneutrack.commands._common import load_rig_args, load_scenario_args
-    from pneutrack.discrete import build_controller
+    from pneutrack.commands._common import controller_args, load_rig_args, load_scenario_args
     from pneutrack.errors import ParameterError
     from pneutrack.params import rig_to_toml
     from pneutrack.results import atomic_write_text, make_manifest, write_json
@@ -207,10 +214,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
         raise ParameterError(f"--rt-priority {args.rt_priority}: allowed 1..99")
     refuse_previous_run(args)
     checkpoint()
-    ctrl = build_controller(
-        rig, args.controller, method=args.method, anti_windup=args.anti_windup,
-        shaping=args.shape_refs, friction_comp=args.friction_comp,
-    )  # fmt: skip
+    ctrl, ctrl_doc = controller_args(args, rig)
     checkpoint()
     backend = make_backend(
         args.backend, rig, seed=args.seed, fast=args.fast, n_samples=len(refs),
@@ -230,7 +234,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out / "rig.toml", rig_to_toml(rig))
         atomic_write_text(out / "scenario.toml", scenario.to_toml())
-        write_json(out / "controller.json", ctrl.to_dict())
+        write_json(out / "controller.json", ctrl_doc)
         clock = FakeClock() if args.fast else MonotonicClock()
         base = make_manifest(
             command=args.argv,
@@ -241,6 +245,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
                 "backend": args.backend,
                 "plant": "rig" if args.backend == "sim" else args.backend,
                 "controller": ctrl.name,
+                "controller_file": args.controller_file,
                 "anti_windup": ctrl.anti_windup,
                 "shaping": ctrl.shaping.to_dict() if ctrl.shaping is not None else None,
                 "friction_comp": ctrl.friction.to_dict() if ctrl.friction is not None else None,

@@ -15,6 +15,7 @@ from pneutrack.commands._common import (
     add_out,
     add_plant,
     add_rig,
+    controller_args,
     load_rig_args,
     load_scenario_args,
     non_negative_int,
@@ -56,7 +57,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from pneutrack.discrete import build_controller
     from pneutrack.errors import SimulationDiverged
     from pneutrack.plant import make_plant
     from pneutrack.results import save_run
@@ -66,10 +66,7 @@ def run(args: argparse.Namespace) -> int:
     rig = load_rig_args(args)
     scenario = load_scenario_args(args, rig)
     plant = make_plant(rig, args.plant)
-    ctrl = build_controller(
-        rig, args.controller, method=args.method, anti_windup=args.anti_windup,
-        shaping=args.shape_refs, friction_comp=args.friction_comp,
-    )  # fmt: skip
+    ctrl, doc = controller_args(args, rig)
     extra = {"scenario": scenario.name, "duration": scenario.duration, "ended": "completed"}
     try:
         result = simulate(plant, ctrl, scenario.references(rig), seed=args.seed)
@@ -78,14 +75,14 @@ def run(args: argparse.Namespace) -> int:
             take_over_out(args)
             save_run(
                 args.out, exc.partial, rig=rig, seed=args.seed, command=args.argv,
-                controller=ctrl.to_dict(), scenario_toml=scenario.to_toml(),
+                controller=doc, scenario_toml=scenario.to_toml(),
                 extra={**extra, "ended": f"diverged: {exc}"},
             )  # fmt: skip
         raise
     take_over_out(args)
     save_run(
         args.out, result, rig=rig, seed=args.seed, command=args.argv,
-        controller=ctrl.to_dict(), scenario_toml=scenario.to_toml(), extra=extra,
+        controller=doc, scenario_toml=scenario.to_toml(), extra=extra,
     )  # fmt: skip
     if args.no_report:
         print(f"{scenario.name} / {args.controller} / {args.plant}: {len(result)} samples -> "
