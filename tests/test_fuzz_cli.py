@@ -298,18 +298,19 @@ def check_contract(
         after = _listing(root)
         lines = [ln for ln in err.splitlines() if not ln.startswith("pneutrack: warning: ")]
         context = f"argv={argv}\nfiles={files}\nstderr={err!r}"
-        assert code in (0, 2), context
+        # run: 3 an interlock trip, 4 a rig fault, 5 a log failure (run --help)
+        assert code in (0, 2) or (argv[0] == "run" and code in (3, 4, 5)), context
         assert expect is None or code == expect, context
-        if code != 2:
+        if code == 0:
             # reproduce swaps its staging directory in: none is left beside --out
             assert not [k for k in after if ".staging-" in k or ".old-" in k], context
             return
         new = sorted(set(after) - set(before))
         changed = sorted(k for k in before if k in after and after[k] != before[k])
         if not new and not changed:
-            assert len(lines) == 1, context
+            assert len(lines) == 1 and code == 2, context
             return
-        # Written on exit 2: only a run that ended badly, recorded as such in its manifest.
+        # Written on exit 2 to 5: only a run that ended badly, recorded as such in its manifest.
         assert argv[0] in ("simulate", "run"), f"{context}\nwritten: {new + changed}"
         manifest = json.loads((root / "out" / "manifest.json").read_text())
         ended = str(manifest.get("ended", manifest.get("status", "")))

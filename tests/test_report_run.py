@@ -77,7 +77,7 @@ def tripped_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = base / "run"
     argv = ["run", "--backend", "sim", "--scenario", "fig8a", "--controller", "proposed",
             "--fast", "--rig", str(rigfile), "--duration", DURATION, "--out", str(d)]  # fmt: skip
-    assert cli.main(argv) == 2
+    assert cli.main(argv) == 3  # an interlock trip
     assert read_json(d / "manifest.json")["status"] == "tripped: force_limit"
     return d
 

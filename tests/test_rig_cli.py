@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 from test_rig_udp import Server  # the rig-server child process, shared with its tests
+from test_run_status import run_until_rows  # start, wait for log rows, act, collect
 
 from pneutrack._types import CHANNELS, LOOP_CHANNELS
 from pneutrack.results import read_json, read_log_csv
@@ -63,7 +64,7 @@ def test_run_fast_writes_a_run_directory_report_can_read(tmp_path: Path) -> None
     assert man["interlocks"]["trips"] == [] and "config" in man["interlocks"]
 
 
-def test_run_trip_exits_2_with_the_interlock_in_the_manifest(tmp_path: Path) -> None:
+def test_run_trip_exits_3_with_the_interlock_in_the_manifest(tmp_path: Path) -> None:
     rigfile = tmp_path / "rig.toml"
     # Above the 500 N reference (the scenario check passes), below the proposed
     # controller's overshoot (NOTES.md, trap 4): the force limit must trip.
@@ -88,10 +89,13 @@ def test_run_trip_exits_2_with_the_interlock_in_the_manifest(tmp_path: Path) -> 
         text=True,
         timeout=120,
     )
-    assert p.returncode == 2
+    assert p.returncode == 3  # an interlock trip (run --help)
     assert "force_limit" in p.stderr.strip().splitlines()[-1]
     man = read_json(out / "manifest.json")
-    assert man["status"] == "tripped: force_limit"
+    assert man["status"] == man["ended"] == "tripped: force_limit"
+    assert f"/ sim: {man['ended']}, " in p.stderr  # run's own line names it the same
+    rep = subprocess.run(cmd("report", str(out)), capture_output=True, text=True, timeout=120)
+    assert f"PARTIAL, ended: {man['ended']}; " in rep.stdout.splitlines()[0], rep.stdout
     assert man["interlocks"]["trips"][0]["values"]["F_limit"] == 560.0
     assert len(read_log_csv(out / "log.csv")) == man["samples"]
 
@@ -195,7 +199,7 @@ def test_run_on_a_disk_that_fills_mid_run_stops_centred_with_a_final_manifest(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """`pneutrack run` whose log.csv stops taking writes after 500 rows (issue 10, item 6):
-    exit 2 with one error line, the valves centred, and a final manifest that says why."""
+    exit 5 with one error line, the valves centred, and a final manifest that says why."""
     import pneutrack.rig.log as rig_log
     from pneutrack.cli import main
     from pneutrack.params import RigParams
@@ -218,7 +222,7 @@ def test_run_on_a_disk_that_fills_mid_run_stops_centred_with_a_final_manifest(
     args = ["--scenario", "fig8a", "--controller", "p", "--fast", "--duration", "3"]
     rc = main(["run", *args, "--out", str(out)])
     err = capsys.readouterr().err
-    assert rc == 2
+    assert rc == 5  # the log could not be written (run --help)
     assert "error: log failure: " in err and "No space left on device" in err, err
     man = read_json(out / "manifest.json")
     assert man["status"].startswith("log failure: ") and man["ended"] == man["status"]
@@ -271,29 +275,10 @@ def test_sighup_stops_the_loop_like_ctrl_c(tmp_path: Path) -> None:
     out = tmp_path / "run"
     rigfile = tmp_path / "rig.toml"
     rigfile.write_text("[safety]\nwatchdog_missed = 100000\n")
-    proc = subprocess.Popen(
-        cmd("run", "--scenario", "fig8a", "--duration", "30", "--rig", str(rigfile),
-            "--out", str(out)),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )  # fmt: skip
-    try:
-        end = time.monotonic() + 60
-        while time.monotonic() < end:
-            log_csv = out / "log.csv"
-            if log_csv.exists() and log_csv.read_text().count("\n") > 300:
-                break
-            time.sleep(0.05)
-        else:
-            pytest.fail("no log rows within 60 s")
-        proc.send_signal(signal.SIGHUP)
-        _, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate(timeout=30)
-    assert proc.returncode == 130, err
+    argv = cmd("run", "--scenario", "fig8a", "--duration", "30", "--rig", str(rigfile),
+               "--out", str(out))  # fmt: skip
+    rc, err = run_until_rows(argv, out, 300, lambda p: p.send_signal(signal.SIGHUP))
+    assert rc == 130, err
     man = read_json(out / "manifest.json")
     assert man["status"] == "interrupted"
     assert man["backend"]["final_command_counts"] == [2048, 2048]

@@ -7,7 +7,9 @@ and the library's checks are the same tuples:
   (:data:`LOOP_CHANNELS`, the same plus :data:`TIMING_CHANNELS`);
 * controller input and output names (:data:`CONTROLLER_INPUTS`, :data:`CONTROLLER_OUTPUTS`);
 * controller, discretization and plant names (:data:`CONTROLLERS`, :data:`METHODS`,
-  :data:`PLANTS`).
+  :data:`PLANTS`);
+* how a run ends (:data:`ENDINGS`, :func:`ending_of`): the words ``run`` prints, its
+  manifest's ``ended`` and ``status`` hold and ``report`` shows.
 
 Conventions (kept everywhere): outputs y = (F, x), inputs u = (u_a, u_b), references
 r = (F_ref, x_ref), in this order; SI units; arrays float64, time-major.
@@ -35,6 +37,16 @@ __all__ = [
     "METHODS",
     "PLANTS",
     "OVERRUN_POLICIES",
+    "ENDED_COMPLETED",
+    "ENDED_TRIPPED",
+    "ENDED_RIG_FAULT",
+    "ENDED_LOG_FAILURE",
+    "ENDED_INTERRUPTED",
+    "ENDED_DIVERGED",
+    "ENDED_ERROR",
+    "ENDINGS",
+    "OK_ENDINGS",
+    "ending_of",
     "JSON",
     "JSONObject",
     "JsonDict",
@@ -88,3 +100,40 @@ FIT_MODELS: tuple[str, ...] = ("rig", "paper")
 
 OVERRUN_POLICIES: tuple[str, ...] = ("skip", "catch-up")
 """What a real-time loop does after a cycle overruns the next deadline."""
+
+ENDED_COMPLETED = "completed"
+"""The run served its last sample (also when late samples were skipped on the way)."""
+ENDED_TRIPPED = "tripped"
+"""An interlock stopped the run, valves centred: ``tripped: <interlock>``."""
+ENDED_RIG_FAULT = "rig fault"
+"""The back-end was lost or reported a fault, valves centred: ``rig fault: <reason>``."""
+ENDED_LOG_FAILURE = "log failure"
+"""The log could not be written, valves centred: ``log failure: <file>: <error>``."""
+ENDED_INTERRUPTED = "interrupted"
+"""SIGINT, SIGTERM or SIGHUP stopped the run, valves centred."""
+ENDED_DIVERGED = "diverged"
+"""A simulation left the plant's valid range: ``diverged: <reason>``."""
+ENDED_ERROR = "error"
+"""An unexpected exception ended the run: ``error: <exception>``."""
+
+ENDINGS: tuple[str, ...] = (
+    ENDED_COMPLETED, ENDED_TRIPPED, ENDED_RIG_FAULT, ENDED_LOG_FAILURE, ENDED_INTERRUPTED,
+    ENDED_DIVERGED, ENDED_ERROR,
+)  # fmt: skip
+"""How a run ends: the first words of a manifest's ``ended`` (and ``status``), before an
+optional ``: <detail>``."""
+
+OK_ENDINGS: tuple[str, ...] = (ENDED_COMPLETED, "ok")
+"""Endings of a run that reached its end ('ok': a simulation's status in manifests)."""
+
+
+def ending_of(status: str) -> str:
+    """The member of :data:`ENDINGS` that ``status`` names, or ``'unknown'``.
+
+    ``'tripped: force_limit'`` is ``'tripped'``; ``'ok'`` (a simulation's status) is
+    ``'completed'``; ``'running'`` and anything else is ``'unknown'``.
+    """
+    if status == "ok":
+        return ENDED_COMPLETED
+    head = status.split(":", 1)[0]
+    return head if head in ENDINGS else "unknown"

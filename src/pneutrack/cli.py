@@ -57,7 +57,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for modname in COMMANDS:
         mod = importlib.import_module(f"pneutrack.commands.{modname}")
-        p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
+        epilog = getattr(mod, "EPILOG", None)  # e.g. run's exit codes, laid out as written
+        p = sub.add_parser(
+            mod.NAME,
+            help=mod.HELP,
+            description=mod.HELP,
+            epilog=epilog,
+            formatter_class=argparse.RawDescriptionHelpFormatter
+            if epilog
+            else argparse.HelpFormatter,
+        )
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser

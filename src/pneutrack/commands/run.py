@@ -24,8 +24,23 @@ From the moment the run starts writing ``--out`` signals are held
 and no later one cuts short the safe state, the last log chunk or the final manifest; the
 manifest lists every signal received (``signals_received``).
 
-Exit codes: 0 completed; 2 tripped, rig fault or bad input (one line on stderr);
-130 interrupted (Ctrl-C or SIGTERM), valves centred, log kept.
+While the loop runs, a status line goes to stderr once a second
+(:class:`pneutrack.rig.status.StatusLine`: elapsed time, RMS e_x and e_F over the last
+second, p99 lateness, missed deadlines, interlock state); ``--quiet`` leaves it out.
+
+The run's end has one name (:data:`pneutrack._types.ENDINGS`) in the line ``run``
+prints, the manifest's ``ended`` and ``status``, and ``pneutrack report``; a run that
+skipped late samples (``--overrun skip``) but served its last one is ``completed``. The
+exit code says which (:data:`EXIT_CODES`, also in ``run --help``): 0 completed, 2 bad
+input (one line on stderr, nothing driven), 3 an interlock tripped, 4 the back-end was
+lost or reported a fault, 5 the log could not be written, 130 interrupted (SIGINT,
+SIGTERM, SIGHUP); in every case but 2 the valves were centred and the log and final
+manifest are kept. When the watchdog (missed deadlines) ends a run, the message names
+the remedies.
+
+``--rt-priority N`` asks for SCHED_FIFO and locks the process's memory
+(:func:`pneutrack.rig.clock.lock_memory`); what was obtained is in the manifest
+(``scheduling``, ``memory_lock``), and a refusal is one warning line, never a failure.
 """
 
 from __future__ import annotations
@@ -33,7 +48,16 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from pneutrack._types import OVERRUN_POLICIES
+from pneutrack._types import (
+    ENDED_COMPLETED,
+    ENDED_ERROR,
+    ENDED_INTERRUPTED,
+    ENDED_LOG_FAILURE,
+    ENDED_RIG_FAULT,
+    ENDED_TRIPPED,
+    OVERRUN_POLICIES,
+    ending_of,
+)
 from pneutrack.commands._common import (
     add_controller,
     add_design_overrides,
@@ -47,14 +71,42 @@ from pneutrack.commands._common import (
 
 if TYPE_CHECKING:
     from collections.abc import Callable
+    from pathlib import Path
 
     from pneutrack._signals import StopRequest
     from pneutrack.params import RigParams
     from pneutrack.rig.interface import RigBackend
+    from pneutrack.rig.loop import LoopResult
 
 CHUNK_MAX = 10_000  # rows per fsync'ed log chunk: 10 s at 1 kHz at most lost in a crash
 NAME = "run"
 HELP = "run a scenario against a rig (sim, udp://HOST:PORT, nidaqmx) in real time"
+
+EXIT_CODES: dict[str, int] = {
+    ENDED_COMPLETED: 0,
+    ENDED_TRIPPED: 3,
+    ENDED_RIG_FAULT: 4,
+    ENDED_LOG_FAILURE: 5,
+    ENDED_INTERRUPTED: 130,
+}
+"""Exit code of each ending (bad input, before anything is driven, is 2)."""
+
+STATUS_PERIOD = 1.0  # [s] wall time between status lines
+
+EPILOG = """exit codes:
+  0    completed (the last sample served; late samples skipped on the way included)
+  2    bad input: one line on stderr, nothing driven, --out left as it was
+  3    an interlock tripped (watchdog included), valves centred
+  4    the back-end was lost or reported a fault, valves centred
+  5    the log could not be written, valves centred
+  130  interrupted (SIGINT, SIGTERM, SIGHUP), valves centred
+The log and the final manifest (ended: completed, tripped: <interlock>, rig fault: ...,
+log failure: ..., interrupted) are kept in every case but 2."""
+
+REMEDIES_LATE = (
+    "deadlines were missed: run with --rt-priority N (SCHED_FIFO, memory locked), on a "
+    "quieter machine (fewer other processes on its CPUs){fast}"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -121,6 +173,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=0,
         metavar="N",
         help="run the loop under SCHED_FIFO priority N (1-99, Linux; default 0: normal scheduling)",
+    )
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no status line on stderr while the loop runs (the end-of-run lines stay)",
     )
     add_out(p)
 
@@ -199,9 +256,15 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
     from pneutrack.errors import ParameterError
     from pneutrack.params import rig_to_toml
     from pneutrack.results import atomic_write_text, make_manifest, write_json
-    from pneutrack.rig.clock import FakeClock, MonotonicClock, request_realtime_priority
+    from pneutrack.rig.clock import (
+        FakeClock,
+        MonotonicClock,
+        lock_memory,
+        request_realtime_priority,
+    )
     from pneutrack.rig.log import ChunkedLog, RunRecorder
     from pneutrack.rig.loop import run_loop
+    from pneutrack.rig.status import LoopView, StatusLine
 
     checkpoint()
     rig = load_rig_args(args)
@@ -226,6 +289,11 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
     try:
         checkpoint()
         sched = request_realtime_priority(args.rt_priority) if args.rt_priority else "default"
+        memory_lock = "not requested (without --rt-priority)"
+        if args.rt_priority:
+            locked, memory_lock = lock_memory()
+            if not locked:
+                print(f"pneutrack {NAME}: warning: memory {memory_lock}", file=sys.stderr)
         # The run takes over --out here: from now on it must end with a final manifest, so
         # a signal only asks the loop to stop (at its first sample, if it comes before).
         stop.hold()
@@ -256,6 +324,7 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
                 "clock": "fake (as fast as possible)" if args.fast else "monotonic (real time)",
                 "overrun": args.overrun,
                 "scheduling": sched,
+                "memory_lock": memory_lock,
                 "channels": list(LOOP_CHANNELS),
                 "samples_planned": len(refs),
             },
@@ -266,21 +335,31 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
         log: ChunkedLog | None = None
         try:
             log = ChunkedLog(out / "log.csv", LOOP_CHANNELS, chunk=args.chunk)
+            view = LoopView()
+            # The status line reads the rows the loop has served from another thread, so
+            # the loop itself only counts them (rig.status).
+            status_line = (
+                contextlib.nullcontext()
+                if args.quiet
+                else StatusLine(view, sys.stderr, STATUS_PERIOD)
+            )
             # run_loop activates the configured back-end and closes it on every way out; a
             # signal already pending stops it at its first sample.
-            result = run_loop(
-                backend, ctrl, refs, rig=rig, clock=clock,
-                perf_ns=time.perf_counter_ns if args.fast else None, overrun=args.overrun,
-                log=log, stop=stop,
-            )  # fmt: skip
+            with status_line:
+                result = run_loop(
+                    backend, ctrl, refs, rig=rig, clock=clock,
+                    perf_ns=time.perf_counter_ns if args.fast else None, overrun=args.overrun,
+                    log=log, stop=stop, view=view,
+                )  # fmt: skip
         except BaseException as exc:
             written = 0
             if log is not None:
                 with contextlib.suppress(OSError):  # the first error is the one to report
                     log.close()
                 written = log.rows_written
+            ended = f"{ENDED_ERROR}: {exc!r}"
             recorder.finish(
-                f"error: {exc!r}", ended=f"error: {exc!r}", samples=written,
+                ended, ended=ended, samples=written,
                 signals_received=list(stop.received),
             )  # fmt: skip
             raise
@@ -294,19 +373,44 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
             k: v for k, v in summary.items() if k != "status"
         },
     )  # fmt: skip
+    return _report_end(args, result, len(refs), f"{scenario.name} / {ctrl.name}", out)
+
+
+def _report_end(
+    args: argparse.Namespace, result: LoopResult, planned: int, what: str, out: Path
+) -> int:
+    """The end-of-run lines on stderr and the exit code (:data:`EXIT_CODES`)."""
+    import sys
+
     tm = result.timing
     late = tm.lateness_us
+    ending = ending_of(result.status)
+    served = len(result)
+    skipped = ""
+    if ending == ENDED_COMPLETED and served < planned:
+        skipped = f" ({planned - served} skipped: late, --overrun {args.overrun})"
     print(
-        f"{scenario.name} / {ctrl.name} / {args.backend}: {result.status}, {len(result)} of "
-        f"{len(refs)} samples; lateness median {late.median:.1f} us, p99 {late.p99:.1f} us, "
-        f"max {late.max:.1f} us; {tm.missed_deadlines} missed deadlines -> {out}",
+        f"{what} / {args.backend}: {result.status}, {served} of {planned} samples{skipped}; "
+        f"lateness median {late.median:.1f} us, p99 {late.p99:.1f} us, max {late.max:.1f} us; "
+        f"{tm.missed_deadlines} missed deadlines -> {out}",
         file=sys.stderr,
     )
-    if result.status == "completed":
-        return 0
-    if result.status == "interrupted":
+    code = EXIT_CODES.get(ending, 2)
+    if ending == ENDED_COMPLETED:
+        return code
+    if ending == ENDED_INTERRUPTED:
         print(f"pneutrack {NAME}: interrupted, valves centred, log kept in {out}", file=sys.stderr)
-        return 130
+        return code
     msg = result.trip.describe() if result.trip is not None else result.status
     print(f"pneutrack {NAME}: error: {msg}", file=sys.stderr)
-    return 2
+    if _ended_by_lateness(result):
+        fast = "" if args.backend == "nidaqmx" else ", or with --fast (a fake clock: no deadlines)"
+        print(f"pneutrack {NAME}: {REMEDIES_LATE.format(fast=fast)}", file=sys.stderr)
+    return code
+
+
+def _ended_by_lateness(result: LoopResult) -> bool:
+    """The watchdog interlock, or a rig server's watchdog (commands that came too late)."""
+    if result.trip is not None:
+        return result.trip.interlock == "watchdog"
+    return "watchdog" in result.status and result.timing.missed_deadlines > 0

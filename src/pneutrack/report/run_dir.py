@@ -8,14 +8,16 @@ that :mod:`pneutrack.report.run_report` renders.
 
 Runs that ended early
 ---------------------
-A run is *partial* when its log holds fewer samples than the scenario plans (a trip, a
-Ctrl-C, a rig fault, a diverged simulation, a killed process), or when its manifest does
-not say it completed. Its metrics are those of the samples that exist, computed as for the
-same scenario cut to the recorded duration T (what :meth:`pneutrack.scenarios.Scenario.
-with_duration` does): steady windows that start at or after T are skipped, a window that
-straddles T is clipped to it, steps after T have no step metrics. A last log line cut short
-(a process killed in the middle of a write; the file then does not end with a newline) is
-dropped by :func:`pneutrack.results.read_log_csv`; the report says so.
+A run is *partial* when its manifest does not say it completed (a trip, a Ctrl-C, a rig
+fault, a diverged simulation, a killed process: :data:`pneutrack._types.ENDINGS`), or its
+log holds fewer samples than the run served (a completed run that skipped late samples
+served fewer than planned: its manifest's ``samples``; it is complete). Its metrics are
+those of the samples that exist, computed as for the same scenario cut to the recorded
+duration T (what :meth:`pneutrack.scenarios.Scenario.with_duration` does): steady windows
+that start at or after T are skipped, a window that straddles T is clipped to it, steps
+after T have no step metrics. A last log line cut short (a process killed in the middle of
+a write; the file then does not end with a newline) is dropped by
+:func:`pneutrack.results.read_log_csv`; the report says so.
 
 Real-time runs
 --------------
@@ -38,7 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pneutrack._process import UnfinishedRun, unfinished_run
-from pneutrack._types import JSON, JSONObject
+from pneutrack._types import JSON, OK_ENDINGS, JSONObject
 from pneutrack.codec import to_json
 from pneutrack.errors import ParameterError
 from pneutrack.metrics import RunMetrics, run_metrics
@@ -66,7 +68,6 @@ __all__ = [
 RUN_KEYS = ("paper_figure", "ended", "partial", "samples_planned", "steady_windows_scenario")
 """Keys :class:`RunDirMetrics` adds to :class:`~pneutrack.metrics.RunMetrics`'s JSON form."""
 
-OK_ENDINGS = ("completed", "ok")
 _PROVENANCE = (
     "pneutrack_version", "command", "created_utc", "seed", "method", "anti_windup", "clock",
     "overrun", "scheduling", "wall_time",
@@ -281,9 +282,16 @@ class RunDir:
         return n if n is not None else self.scenario.n_samples(self.rig)
 
     @property
+    def samples_served(self) -> int:
+        """Rows of a complete log: a completed run's ``samples`` (late ones skipped) or planned."""
+        n = _int(self.manifest.get("samples"))
+        ok = n is not None and self.ended in OK_ENDINGS and n <= self.samples_planned
+        return n if ok and n is not None else self.samples_planned
+
+    @property
     def partial(self) -> bool:
-        """Fewer samples than planned, or a manifest that does not say it completed."""
-        return len(self.result) < self.samples_planned or self.ended not in OK_ENDINGS
+        """A manifest that does not say it completed, or a log shorter than the run served."""
+        return len(self.result) < self.samples_served or self.ended not in OK_ENDINGS
 
     @property
     def backend(self) -> Backend | None:

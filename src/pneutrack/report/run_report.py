@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 
-from pneutrack._types import JSON
+from pneutrack._types import ENDED_DIVERGED, ENDED_ERROR, ENDED_RIG_FAULT, JSON, ending_of
 from pneutrack.errors import ParameterError
 from pneutrack.metrics import ChannelStats, RunMetrics
 from pneutrack.report.html import _e, _img, document, table
@@ -193,12 +193,18 @@ def _state(s: RunReport) -> str:
     return "partial" if s.partial else "complete"
 
 
+def _skipped(s: RunReport) -> str:
+    """A complete run that served fewer samples than planned skipped late ones."""
+    n = s.samples_planned - s.samples
+    return f"; {n} late samples skipped" if not s.partial and not s.unfinished and n > 0 else ""
+
+
 def _ending_line(s: RunReport) -> str:
     state = _state(s)
     state = state if state == "complete" else state.upper()
     return (
         f"{state}, ended: {s.ended}; {s.samples} of {s.samples_planned} samples "
-        f"({s.duration_recorded:.3f} of {s.duration_planned:.3f} s)"
+        f"({s.duration_recorded:.3f} of {s.duration_planned:.3f} s){_skipped(s)}"
     )
 
 
@@ -261,7 +267,7 @@ def _trip_message(trip: Trip) -> str:
 
 def _ending_box(s: RunReport) -> str:
     cls = "partly" if s.partial else "agrees"
-    if s.trip is not None or s.ended.startswith(("rig fault", "error", "diverged")):
+    if s.trip is not None or ending_of(s.ended) in (ENDED_RIG_FAULT, ENDED_ERROR, ENDED_DIVERGED):
         cls = "disagrees"
     verdict = "Partial run" if s.partial else "Complete run"
     if s.unfinished:
@@ -278,7 +284,7 @@ def _ending_box(s: RunReport) -> str:
     return (
         f'<div class="claim {cls}" id="ending"><p><span class="verdict">{verdict}</span> — '
         f"ended: {_e(s.ended)}; {s.samples} of {s.samples_planned} samples "
-        f"({s.duration_recorded:.3f} of {s.duration_planned:.3f} s).</p>"
+        f"({s.duration_recorded:.3f} of {s.duration_planned:.3f} s){_e(_skipped(s))}.</p>"
         f"<ul>{reasons}</ul>{notes}</div>"
     )
 

@@ -15,11 +15,16 @@ injectable clock, without sleeping on the real clock in tests).
 
 from __future__ import annotations
 
+import ctypes
 import os
+import platform
+import resource
+import sys
 import time
+from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
-__all__ = ["Clock", "MonotonicClock", "FakeClock", "request_realtime_priority"]
+__all__ = ["Clock", "MonotonicClock", "FakeClock", "request_realtime_priority", "lock_memory"]
 
 
 @runtime_checkable
@@ -126,3 +131,65 @@ def request_realtime_priority(priority: int) -> str:
     except (PermissionError, OSError) as exc:
         return f"SCHED_OTHER (SCHED_FIFO refused: {exc})"
     return f"SCHED_FIFO {priority}"
+
+
+def _mcl_flags() -> int:
+    """MCL_CURRENT | MCL_FUTURE of <sys/mman.h> for this Linux architecture."""
+    if platform.machine().startswith(("ppc", "sparc", "alpha")):
+        return 0x2000 | 0x4000
+    return 1 | 2  # x86, arm, aarch64, riscv, mips, s390 (the asm-generic values)
+
+
+def _libc_mlockall(flags: int) -> int:
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.mlockall(ctypes.c_int(flags)) != 0:
+        return ctypes.get_errno()
+    return 0
+
+
+def lock_memory(
+    mlockall: Callable[[int], int] | None = None,
+    memlock_limit: int | None = None,
+    privileged: bool | None = None,
+) -> tuple[bool, str]:
+    """Lock the process's pages in RAM: ``mlockall(MCL_CURRENT | MCL_FUTURE)`` (Linux).
+
+    Called by ``pneutrack run --rt-priority N`` with the scheduling request: a page that
+    has to be faulted in (swapped out, or touched for the first time) stalls the loop for
+    as long as the disk takes. It is attempted only where it cannot turn into a failure
+    later: with ``MCL_FUTURE`` every later allocation must be locked too, so beyond
+    ``RLIMIT_MEMLOCK`` an unprivileged process would see allocations fail in the middle of
+    a run. Without CAP_IPC_LOCK (approximated by an effective uid of 0) and with a finite
+    limit it is therefore not attempted, and the reason is returned.
+
+    Parameters
+    ----------
+    mlockall : callable, optional
+        ``flags -> errno`` (0 on success); default: libc's ``mlockall`` through ctypes.
+    memlock_limit : int, optional
+        The soft ``RLIMIT_MEMLOCK`` [bytes], ``resource.RLIM_INFINITY`` for none;
+        default: the process's.
+    privileged : bool, optional
+        Whether the process may lock beyond the limit; default: effective uid 0.
+
+    Returns
+    -------
+    (bool, str)
+        Whether the memory is locked, and what happened in one phrase for the manifest.
+    """
+    if not sys.platform.startswith("linux"):
+        return False, f"not locked: mlockall is not used on {sys.platform}"
+    if privileged is None:
+        privileged = os.geteuid() == 0
+    if memlock_limit is None:
+        memlock_limit = resource.getrlimit(resource.RLIMIT_MEMLOCK)[0]
+    if not privileged and memlock_limit != resource.RLIM_INFINITY:
+        return False, (
+            f"not locked: RLIMIT_MEMLOCK is {memlock_limit} bytes and the process has no "
+            "CAP_IPC_LOCK (ulimit -l unlimited, or run as a user allowed to lock memory)"
+        )
+    call = mlockall if mlockall is not None else _libc_mlockall
+    err = call(_mcl_flags())
+    if err != 0:
+        return False, f"not locked: mlockall(MCL_CURRENT|MCL_FUTURE) refused: {os.strerror(err)}"
+    return True, "locked (mlockall MCL_CURRENT|MCL_FUTURE)"

@@ -57,7 +57,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack._signals import StopRequest, stop_on_signals
-from pneutrack._types import LOOP_CHANNELS, OVERRUN_POLICIES, JsonDict
+from pneutrack._types import (
+    ENDED_COMPLETED,
+    ENDED_INTERRUPTED,
+    ENDED_LOG_FAILURE,
+    ENDED_RIG_FAULT,
+    ENDED_TRIPPED,
+    LOOP_CHANNELS,
+    OVERRUN_POLICIES,
+    JsonDict,
+)
 from pneutrack.discrete import StateSpaceController
 from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import RigParams
@@ -66,6 +75,7 @@ from pneutrack.rig.clock import Clock, MonotonicClock
 from pneutrack.rig.interface import LifecycleState, RigBackend
 from pneutrack.rig.log import ChunkedLog, LogFailure
 from pneutrack.rig.safety import Interlocks, RefRateLimiter, Trip
+from pneutrack.rig.status import LoopView
 
 __all__ = [
     "LoopResult",
@@ -154,6 +164,7 @@ def run_loop(
     reset_controller: bool = True,
     on_sample: Callable[[int], None] | None = None,
     stop: StopRequest | None = None,
+    view: LoopView | None = None,
 ) -> LoopResult:
     """Run ``controller`` against ``backend`` for ``len(references)`` samples.
 
@@ -190,6 +201,9 @@ def run_loop(
         the loop then stops at its first sample, valves centred). Default: a new one.
         SIGINT, SIGTERM and SIGHUP set it; it is held (:meth:`StopRequest.hold`) for the
         whole call, so a second signal never cuts the safe state short.
+    view : LoopView, optional
+        Receives the data array, the interlocks and, after every sample, the rows served,
+        for a :class:`~pneutrack.rig.status.StatusLine` in another thread.
 
     Returns
     -------
@@ -228,9 +242,14 @@ def run_loop(
     data = np.empty((n, _N))
     own = backend.state is not LifecycleState.ACTIVE
     trip: Trip | None = None
-    status = "completed"
+    status = ENDED_COMPLETED
     log_failure: dict[str, Any] | None = None
-    progress = _Progress()
+    progress = view if view is not None else LoopView()
+    progress.rows = 0
+    progress.data = data
+    progress.interlocks = ilk
+    progress.Ts = Ts
+    progress.planned = n
     gc_was_enabled = gc.isenabled()
     # Collect before the valves go live: a full collection can take tens of ms, which
     # between activate and the first write would eat into a hardware watchdog's timeout.
@@ -250,7 +269,7 @@ def run_loop(
                     delay_ns, on_sample, progress, flag,
                 )  # fmt: skip
                 if trip is not None:
-                    status = f"tripped: {trip.interlock}"
+                    status = f"{ENDED_TRIPPED}: {trip.interlock}"
                 elif log is not None:
                     # 'completed' means on disk: the last chunk is written after the last sample.
                     if not log.sync(_LOG_SYNC_TIMEOUT):
@@ -261,19 +280,19 @@ def run_loop(
                     if failure is not None:
                         raise failure
             except LogFailure as exc:
-                backend.fault(f"log failure: {exc}")  # safe state before anything else
-                status = f"log failure: {exc}"
+                backend.fault(f"{ENDED_LOG_FAILURE}: {exc}")  # safe state before anything else
+                status = f"{ENDED_LOG_FAILURE}: {exc}"
                 if log is not None:
                     log.error_reported = True
                     # The writer discards all after its error: rows_written is final (unless
                     # it hangs in a write: the sync timeout).
                     log_failure = {"error": str(exc), "rows_on_disk": log.rows_written}
             except KeyboardInterrupt:
-                backend.safe_state("interrupted")  # before anything else
-                status = "interrupted"
+                backend.safe_state(ENDED_INTERRUPTED)  # before anything else
+                status = ENDED_INTERRUPTED
             except RigFault as exc:
-                backend.safe_state(f"rig fault: {exc}")
-                status = f"rig fault: {exc}"
+                backend.safe_state(f"{ENDED_RIG_FAULT}: {exc}")
+                status = f"{ENDED_RIG_FAULT}: {exc}"
             finally:
                 if gc_was_enabled:
                     gc.enable()
@@ -284,7 +303,7 @@ def run_loop(
         except BaseException:
             backend.safe_state("error")
             raise
-        if log is not None and log_failure is None and status != "completed":
+        if log is not None and log_failure is None and status != ENDED_COMPLETED:
             # A trip, a rig fault or Ctrl-C ended the run, valves centred: a log that failed
             # as well goes into the result (its status stays), so the caller can finish the
             # manifest; waiting for the disk costs the rig nothing now.
@@ -319,15 +338,6 @@ def run_loop(
     )
 
 
-class _Progress:
-    """Rows served so far: survives an exception out of the hot loop."""
-
-    __slots__ = ("rows",)
-
-    def __init__(self) -> None:
-        self.rows = 0
-
-
 def _cycles(
     backend: RigBackend,
     controller: StateSpaceController,
@@ -342,7 +352,7 @@ def _cycles(
     data: Array,
     delay_ns: int,
     on_sample: Callable[[int], None] | None,
-    progress: _Progress,
+    progress: LoopView,
     stop: StopRequest,
 ) -> tuple[int, Trip | None]:
     """The hot loop; returns (rows served, trip or None).
@@ -431,6 +441,7 @@ def _cycles(
                    late * 1e-9, (t1 - p0) * 1e-9, float(missed))  # fmt: skip
             data[i] = row
             i += 1
+            progress.rows = i  # for a status line in another thread: rows [0, i) are final
             if append is not None:
                 append(row)
             if on_sample is not None:
