@@ -308,3 +308,170 @@ def test_watchdog_timeout_covers_five_sampling_periods() -> None:
     rig = RigParams().with_overrides(timing={"Ts": 0.01})
     with pytest.raises(ParameterError, match=r"at least 5 sampling periods \(\[timing\] Ts = 0.01"):
         NidaqmxBackend(rig, NidaqmxConfig(watchdog_timeout=0.02), module=fake_nidaqmx())
+
+
+# --- hardware-timed single point (issue 14, item 4): the stand-in device's sample clock ---
+
+
+class FakeTiming:
+    def __init__(self, task: FakeTask) -> None:
+        self.task = task
+        self.calls: list[tuple[float, dict[str, Any]]] = []
+
+    def cfg_samp_clk_timing(self, rate: float, **kw: Any) -> None:
+        if self.task.module.refuse_hw_timing:
+            raise RuntimeError("DaqError -200077: requested value is not supported")
+        self.calls.append((rate, kw))
+
+
+class FakeDevice:
+    """A device whose sample clock ticks every ``Ts_ns`` on a fake time base ``t_ns``.
+
+    ``DAQmxWaitForNextSampleClock(handle, timeout, *isLate)`` models the documented
+    behaviour: it returns at the next tick; when a tick passed since the previous return
+    without being waited for, it reports late (``isLate = 1``, or the status -209802 with
+    ``late_status``) and still waits for the next one. The test moves ``t_ns`` to
+    emulate computation (no real clock).
+    """
+
+    def __init__(self, Ts_ns: int, late_status: bool = False, fail_at: int = -1) -> None:
+        self.Ts_ns, self.late_status, self.fail_at = Ts_ns, late_status, fail_at
+        self.t_ns = 0
+        self.tick = 0  # the last tick returned
+        self.calls = 0
+        self.handles: list[Any] = []
+        self.argtypes: Any = None
+        self.restype: Any = None
+
+    @property
+    def DAQmxWaitForNextSampleClock(self) -> FakeDevice:  # noqa: N802 - the C name
+        return self
+
+    def perf_ns(self) -> int:
+        return self.t_ns
+
+    def __call__(self, handle: Any, timeout: float, is_late: Any) -> int:
+        self.calls += 1
+        self.handles.append(handle)
+        if self.calls == self.fail_at:
+            return -200279  # any other error: the loop must fault
+        nxt = self.t_ns // self.Ts_ns + 1
+        late = nxt > self.tick + 1
+        self.tick, self.t_ns = nxt, nxt * self.Ts_ns
+        is_late.contents.value = int(late and not self.late_status)
+        return -209802 if late and self.late_status else 0
+
+
+def hw_module(refuse: bool = False) -> Any:
+    mod = fake_nidaqmx()
+    mod.refuse_hw_timing = refuse
+    mod.constants.AcquisitionType = types.SimpleNamespace(HW_TIMED_SINGLE_POINT="HWTSP")
+    make_task = mod.Task
+
+    def task() -> FakeTask:
+        t: FakeTask = make_task()
+        t.timing = FakeTiming(t)  # type: ignore[attr-defined]
+        t._handle = f"handle-{len(mod.tasks)}"  # type: ignore[attr-defined]
+        return t
+
+    mod.Task = task
+    return mod
+
+
+def hw_backend(dev: FakeDevice, timing: str = "hardware", refuse: bool = False) -> Any:
+    cfg = NidaqmxConfig(watchdog=False, timing=timing)
+    mod = hw_module(refuse)
+    return NidaqmxBackend(RigParams(), cfg, module=mod, library=dev, perf_ns=dev.perf_ns), mod
+
+
+def test_hardware_timing_paces_the_loop_on_the_sample_clock() -> None:
+    dev = FakeDevice(1_000_000)
+    be, mod = hw_backend(dev)
+    be.configure()
+    ai = mod.tasks[0]
+    assert ai.timing.calls == [(1000.0, {"sample_mode": "HWTSP"})]
+    assert mod.tasks[1].timing.calls == []  # outputs stay on-demand (safe state at once)
+    clock = be.pacing_clock()
+    assert clock is not None and be.timing == "hardware"
+    rig = RigParams()
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (300, 1))
+    res = run_loop(be, build_controller(rig, "p"), refs, rig=rig, clock=clock)
+    assert res.status == "completed" and len(res) == 300
+    assert set(dev.handles) == {ai._handle}
+    # One tick per sample; the first deadline (one Ts after the start) is the first tick.
+    assert dev.calls == 300 and res.backend["counters"]["late_ticks"] == 0
+    np.testing.assert_array_equal(res["lateness"], 0.0)  # the fake time base: exact
+    assert res.timing.missed_deadlines == 0
+    assert {"event": "timing", "timing": "hardware", "rate_hz": 1000.0}.items() <= next(
+        e for e in res.backend["events"] if e["event"] == "timing"
+    ).items()
+
+
+@pytest.mark.parametrize("late_status", [False, True])
+def test_a_slow_cycle_is_a_late_tick_and_missed_deadlines(late_status: bool) -> None:
+    dev = FakeDevice(1_000_000, late_status=late_status)
+    be, mod = hw_backend(dev)
+    be.configure()
+    clock = be.pacing_clock()
+    assert clock is not None
+    stalls = []
+
+    def slow_read(i: int) -> tuple[float, float]:
+        if i == 100:
+            dev.t_ns += 2_500_000  # the read of sample 100 takes 2.5 Ts
+            stalls.append(i)
+        return (0.0, 4.7666666)
+
+    mod.volts = slow_read
+    rig = RigParams()
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (300, 1))
+    res = run_loop(be, build_controller(rig, "p"), refs, rig=rig, clock=clock)
+    assert stalls == [100] and res.status == "completed"
+    k = np.rint(res["t"] / rig.timing.Ts).astype(int)
+    # The loop skipped the two deadlines that passed (--overrun skip) and the driver
+    # reported the wait after them late: ticks 101 and 102 were never waited for.
+    assert 101 not in k and 102 not in k and 103 in k and len(res) == 298
+    assert res.timing.missed_deadlines == 2
+    assert res.backend["counters"]["late_ticks"] == 1
+    assert dev.calls == 298  # one wait per served sample
+
+
+def test_auto_falls_back_to_software_timing_and_hardware_refuses_in_one_line() -> None:
+    dev = FakeDevice(1_000_000)
+    be, _ = hw_backend(dev, timing="auto", refuse=True)
+    be.configure()
+    assert be.pacing_clock() is None and be.timing == "software"
+    ev = next(e for e in be.events if e["event"] == "timing")
+    assert ev["timing"] == "software" and "-200077" in ev["why"]
+    be.close()
+    be, mod = hw_backend(dev, timing="hardware", refuse=True)
+    with pytest.raises(RigFault, match='timing = "software"') as info:
+        be.configure()
+    assert "\n" not in str(info.value) and all(t.closed for t in mod.tasks)
+    with pytest.raises(ParameterError, match="timing = 'x': allowed auto, hardware, software"):
+        NidaqmxConfig(timing="x")
+
+
+def test_a_failing_sample_clock_ends_the_run_as_a_rig_fault_valves_centred() -> None:
+    dev = FakeDevice(1_000_000, fail_at=50)
+    be, mod = hw_backend(dev)
+    be.configure()
+    clock = be.pacing_clock()
+    assert clock is not None
+    rig = RigParams()
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (300, 1))
+    res = run_loop(be, build_controller(rig, "p"), refs, rig=rig, clock=clock)
+    assert res.status.startswith("rig fault: ") and "status -200279" in res.status
+    centre = be.calibration.da_volts(be.calibration.centre_counts)
+    assert mod.tasks[1].writes[-1] == [centre, centre]
+    assert len(res) == 49
+
+
+def test_the_example_channel_file_in_docs_is_valid_and_names_every_key() -> None:
+    import dataclasses
+
+    path = Path(__file__).parent.parent / "docs" / "examples" / "nidaqmx.toml"
+    cfg = load_nidaqmx_config(path)
+    assert cfg == dataclasses.replace(NidaqmxConfig(), ai_terminal="DIFF")
+    text = path.read_text()
+    assert all(f"\n{f.name} = " in text for f in dataclasses.fields(NidaqmxConfig))

@@ -303,7 +303,9 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
         atomic_write_text(out / "rig.toml", rig_to_toml(rig))
         atomic_write_text(out / "scenario.toml", scenario.to_toml())
         write_json(out / "controller.json", ctrl_doc)
-        clock = FakeClock() if args.fast else MonotonicClock()
+        # A device with a hardware sample clock (nidaqmx, [nidaqmx] timing) paces the loop.
+        paced = backend.pacing_clock()
+        clock = FakeClock() if args.fast else paced if paced is not None else MonotonicClock()
         base = make_manifest(
             command=args.argv,
             rig=rig,
@@ -321,7 +323,11 @@ def _run(args: argparse.Namespace, stop: StopRequest, checkpoint: Callable[[], N
                 "scenario": scenario.name,
                 "duration": scenario.duration,
                 "Ts": rig.timing.Ts,
-                "clock": "fake (as fast as possible)" if args.fast else "monotonic (real time)",
+                "clock": "fake (as fast as possible)"
+                if args.fast
+                else "monotonic (real time)"
+                if paced is None
+                else "monotonic (real time), paced by the device's sample clock",
                 "overrun": args.overrun,
                 "scheduling": sched,
                 "memory_lock": memory_lock,

@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack.errors import RigFault
+from pneutrack.rig.clock import Clock
 from pneutrack.sensors import Calibration
 
 __all__ = ["LifecycleState", "RigBackend", "TRUTH_CHANNELS"]
@@ -116,6 +117,11 @@ class RigBackend(ABC):
     def truth(self, out: NDArray[np.float64]) -> None:
         """Fill ``out`` (6,) with :data:`TRUTH_CHANNELS` now; NaN where unknown."""
         out[:] = math.nan
+
+    def pacing_clock(self) -> Clock | None:
+        """The clock of a device that paces the loop itself (a hardware sample clock), or
+        None: the loop then keeps time on the computer's clock. Valid after configure."""
+        return None
 
     def counters(self) -> dict[str, int]:
         """Back-end statistics for the manifest (frames dropped, ...)."""

@@ -8,8 +8,22 @@
    module in the project's tests. Check wiring, ranges and the safe state with the
    air supply off before the first real run.
 
-Software-timed, on-demand I/O: one ``read()`` of both input channels and one ``write()``
-of both outputs per sample, paced by the loop's clock (no hardware sample clock). The
+**Timing** (``[nidaqmx] timing``; ``docs/nidaqmx.md``). ``"hardware"``: the input task is
+hardware-timed single point (``task.timing.cfg_samp_clk_timing(1 / Ts, sample_mode=
+AcquisitionType.HW_TIMED_SINGLE_POINT)``): the device's sample clock takes both inputs at
+every tick, and the loop is paced by that clock instead of the computer's
+(:class:`SampleClock`: ``DAQmxWaitForNextSampleClock`` of the NI-DAQmx C library through
+ctypes, which nidaqmx-python does not wrap, on the task handle ``task._handle``; a tick
+missed since the previous wait is the driver's ``isLate`` or error -209802/-209803, counted
+as ``late_ticks``). The outputs stay on-demand, written as soon as the controller has run:
+the centre command of the safe state must take effect at once on every way out, not at a
+tick of a clock that may have stopped. ``"software"``: on-demand reads and writes paced by
+the loop's clock (:class:`~pneutrack.rig.clock.MonotonicClock`). ``"auto"`` (default):
+hardware where the device and driver accept it at configure, software otherwise (the
+event ``timing`` in the manifest says which, and why). The hardware path has been run
+only against the stand-in of ``tests/test_rig_nidaqmx.py``, never on a device.
+
+One ``read()`` of both input channels and one ``write()`` of both outputs per sample. The
 voltages are turned into the rig file's converter counts and back, so the loop and its
 interlocks see exactly what they see on the virtual rig::
 
@@ -41,8 +55,11 @@ The channel mapping lives in its own small TOML file (``pneutrack run --backend 
 
 from __future__ import annotations
 
+import ctypes
 import math
+import time
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
 from types import ModuleType
@@ -51,12 +68,17 @@ from typing import Any
 from pneutrack._types import JsonDict
 from pneutrack.errors import ParameterError, RigFault
 from pneutrack.params import RigParams
+from pneutrack.rig.clock import Clock
 from pneutrack.rig.interface import RigBackend
 from pneutrack.sensors import Calibration
 
-__all__ = ["NidaqmxConfig", "NidaqmxBackend", "load_nidaqmx_config"]
+__all__ = ["NidaqmxConfig", "NidaqmxBackend", "SampleClock", "load_nidaqmx_config"]
 
 _TERMINALS = ("DEFAULT", "RSE", "NRSE", "DIFF", "PSEUDO_DIFF")
+TIMINGS = ("auto", "hardware", "software")
+#: DAQmxWaitForNextSampleClock's "a sample clock was missed" (error, and the warning it
+#: becomes with the Convert Late Errors to Warnings property) and "3 or more were missed".
+LATE_CODES = (-209802, 209802, -209803)
 #: Bounds of ``[nidaqmx] watchdog_timeout`` [s].
 WATCHDOG_TIMEOUT_MIN, WATCHDOG_TIMEOUT_MAX = 0.002, 1.0
 #: The watchdog timeout must cover at least this many sampling periods.
@@ -89,6 +111,8 @@ class NidaqmxConfig:
     watchdog_timeout : float
         Time without a write after which the device centres the valves [s], in
         [0.002, 1]; at least 5 sampling periods of the rig file.
+    timing : str
+        ``"auto"`` (default), ``"hardware"`` or ``"software"`` (module docstring).
     """
 
     ai_force: str = "Dev1/ai0"
@@ -104,6 +128,7 @@ class NidaqmxConfig:
     watchdog: bool = True
     watchdog_device: str = "auto"
     watchdog_timeout: float = 0.1
+    timing: str = "auto"
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -123,6 +148,10 @@ class NidaqmxConfig:
                 raise ParameterError(
                     f"[nidaqmx] {hi} = {getattr(self, hi)!r}: must differ from {lo}"
                 )
+        if self.timing not in TIMINGS:
+            raise ParameterError(
+                f"[nidaqmx] timing = {self.timing!r}: allowed {', '.join(TIMINGS)}"
+            )
         if self.ai_terminal not in _TERMINALS:
             raise ParameterError(
                 f"[nidaqmx] ai_terminal = {self.ai_terminal!r}: allowed {', '.join(_TERMINALS)}"
@@ -175,6 +204,104 @@ def load_nidaqmx_config(path: str | Path | None) -> NidaqmxConfig:
     return NidaqmxConfig(**table)
 
 
+def _daqmx_library() -> Any:
+    """The NI-DAQmx C library as nidaqmx-python loaded it (``nicai_utf8``/``nicaiu``, or
+    ``libnidaqmx.so``; ``nidaqmx._lib.lib_importer.windll``: StdCall on Windows)."""
+    from nidaqmx._lib import lib_importer
+
+    return lib_importer.windll
+
+
+def wait_for_next_sample_clock(library: Any, handle: Any) -> Callable[[float], bool]:
+    """``timeout [s] -> late``: ``DAQmxWaitForNextSampleClock(taskHandle, timeout, *isLate)``.
+
+    The call waits for the next tick of the task's sample clock; a tick missed since the
+    previous call makes it report late (``isLate``, or one of :data:`LATE_CODES`) and
+    still wait for the next one. Any other negative status is a :class:`RigFault`.
+    """
+    c_func = library.DAQmxWaitForNextSampleClock
+    c_func.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.POINTER(ctypes.c_uint32)]
+    c_func.restype = ctypes.c_int32
+    is_late = ctypes.c_uint32(0)
+    ptr = ctypes.pointer(is_late)
+
+    def wait(timeout: float) -> bool:
+        is_late.value = 0
+        status = int(c_func(handle, timeout, ptr))
+        if status in LATE_CODES:
+            return True
+        if status < 0:
+            raise RigFault(f"nidaqmx: DAQmxWaitForNextSampleClock failed with status {status}")
+        return bool(is_late.value)
+
+    return wait
+
+
+class SampleClock:
+    """The device's sample clock as the loop's :class:`~pneutrack.rig.clock.Clock`.
+
+    Time is counted in the device's ticks: after the wait that serves deadline d, the
+    clock reads d plus the time since that wait returned (``perf_ns``), so the loop's
+    lateness is the delay from the wait's return to its reading of the clock, and its
+    overrun check (``--overrun``) compares the cycle with the tick period. A deadline is
+    served by the first tick after the previous one unless the loop is behind:
+    ``sleep_until_ns`` waits ``round((d - t_last) / Ts) - floor(elapsed / Ts)`` ticks (at
+    least one; ticks that passed while the loop computed are not waited for again), and a
+    deadline already passed returns at once (the loop counts it missed). ``late_ticks``
+    counts the waits the driver reported late.
+
+    Parameters
+    ----------
+    wait : callable
+        ``timeout [s] -> late``, e.g. :func:`wait_for_next_sample_clock`.
+    Ts_ns : int
+        Tick period [ns].
+    timeout : float
+        Longest wait for one tick [s]; a clock that stops is a :class:`RigFault`.
+    perf_ns : callable, optional
+        Monotonic ns between ticks (default :func:`time.perf_counter_ns`).
+    """
+
+    realtime = True
+
+    def __init__(
+        self,
+        wait: Callable[[float], bool],
+        Ts_ns: int,
+        timeout: float,
+        perf_ns: Callable[[], int] | None = None,
+    ) -> None:
+        self._wait = wait
+        self.Ts_ns = int(Ts_ns)
+        self.timeout = float(timeout)
+        self._perf = perf_ns if perf_ns is not None else time.perf_counter_ns
+        self.late_ticks = 0
+        self.ticks = 0
+        self.restart()
+
+    def restart(self) -> None:
+        """Count from now (the input task has just started its clock)."""
+        self._t = 0
+        self._p = self._perf()
+
+    def now_ns(self) -> int:
+        """The last tick's time plus the time since the wait for it returned [ns]."""
+        return self._t + self._perf() - self._p
+
+    def sleep_until_ns(self, deadline_ns: int) -> None:
+        """Wait for the tick that serves ``deadline_ns`` (class docstring)."""
+        elapsed = self._perf() - self._p
+        if self._t + elapsed >= deadline_ns:
+            return
+        n = max(1, round((deadline_ns - self._t) / self.Ts_ns) - elapsed // self.Ts_ns)
+        for _ in range(n):
+            if self._wait(self.timeout):
+                self.late_ticks += 1
+            self.ticks += 1
+        self._p = self._perf()
+        self._t = deadline_ns
+
+
 def _import_nidaqmx() -> ModuleType:
     try:
         import nidaqmx
@@ -197,12 +324,23 @@ class NidaqmxBackend(RigBackend):
         Channels and input voltage ranges.
     module : module, optional
         The ``nidaqmx`` module or a stand-in with the same task API (tests).
+    library : object, optional
+        The NI-DAQmx C library (its ``DAQmxWaitForNextSampleClock``) or a stand-in;
+        default: the one nidaqmx-python loaded.
+    perf_ns : callable, optional
+        The time base of :class:`SampleClock` between ticks (default
+        :func:`time.perf_counter_ns`; a stand-in device's own in tests).
     """
 
     name = "nidaqmx"
 
     def __init__(
-        self, rig: RigParams, config: NidaqmxConfig | None = None, module: Any = None
+        self,
+        rig: RigParams,
+        config: NidaqmxConfig | None = None,
+        module: Any = None,
+        library: Any = None,
+        perf_ns: Callable[[], int] | None = None,
     ) -> None:
         super().__init__(Calibration.from_rig(rig))
         self.config = config if config is not None else NidaqmxConfig()
@@ -217,7 +355,12 @@ class NidaqmxBackend(RigBackend):
         self.wd_task: Any = None
         self.watchdog_resets = 0
         self.watchdog_expired = False
+        self._library = library
+        self._perf_ns = perf_ns
+        self.sample_clock: SampleClock | None = None
+        self.timing = "software"  # resolved at configure
         Ts = rig.timing.Ts
+        self._Ts = Ts
         if c.watchdog and c.watchdog_timeout < WATCHDOG_MIN_PERIODS * Ts:
             raise ParameterError(
                 f"[nidaqmx] watchdog_timeout = {c.watchdog_timeout:g}: must be at least "
@@ -245,11 +388,41 @@ class NidaqmxBackend(RigBackend):
                 self.ao_task.ao_channels.add_ao_voltage_chan(
                     chan, min_val=cal.da_min, max_val=cal.da_min + cal.da_lsb * cal.da_top
                 )
+            self._configure_timing(nd)
         except Exception:
             self._on_close()
             raise
         if c.watchdog:
             self._configure_watchdog(nd)
+
+    def _configure_timing(self, nd: Any) -> None:
+        """Hardware-timed single-point inputs paced by :class:`SampleClock`, if asked for."""
+        c = self.config
+        self.timing, self.sample_clock = "software", None
+        if c.timing == "software":
+            self._event("timing", timing="software", why="[nidaqmx] timing = software")
+            return
+        try:
+            hw = nd.constants.AcquisitionType.HW_TIMED_SINGLE_POINT
+            self.ai_task.timing.cfg_samp_clk_timing(1.0 / self._Ts, sample_mode=hw)
+            library = self._library if self._library is not None else _daqmx_library()
+            wait = wait_for_next_sample_clock(library, self.ai_task._handle)
+        except Exception as exc:
+            if c.timing == "hardware":
+                raise RigFault(
+                    f"nidaqmx: hardware-timed single point refused ({exc}); set [nidaqmx] "
+                    'timing = "software" (or "auto") to pace the loop on the computer\'s clock'
+                ) from exc
+            self._event("timing", timing="software", why=f"hardware timing refused: {exc}")
+            return
+        Ts_ns = round(self._Ts * 1e9)
+        self.sample_clock = SampleClock(wait, Ts_ns, c.read_timeout, self._perf_ns)
+        self.timing = "hardware"
+        self._event("timing", timing="hardware", rate_hz=1.0 / self._Ts)
+
+    def pacing_clock(self) -> Clock | None:
+        """The device's :class:`SampleClock` when the inputs are hardware-timed, else None."""
+        return self.sample_clock
 
     def _configure_watchdog(self, nd: Any) -> None:
         """Create the device's watchdog task with both valves' expiration states at centre."""
@@ -283,6 +456,8 @@ class NidaqmxBackend(RigBackend):
 
     def _on_activate(self) -> None:
         self.ai_task.start()
+        if self.sample_clock is not None:
+            self.sample_clock.restart()
         self.ao_task.start()
         if self.wd_task is not None:
             self.watchdog_expired = False
@@ -366,6 +541,9 @@ class NidaqmxBackend(RigBackend):
 
     def counters(self) -> dict[str, int]:
         out = {"non_finite_readings": self.non_finite_readings}
+        if self.sample_clock is not None:
+            out["sample_clock_ticks"] = self.sample_clock.ticks
+            out["late_ticks"] = self.sample_clock.late_ticks
         if self.config.watchdog:
             out["watchdog_resets"] = self.watchdog_resets
             out["watchdog_expired"] = int(self.watchdog_expired)
