@@ -6,7 +6,8 @@ the crash-proof log (as ``pneutrack run`` does), alternately without and with a
 :class:`pneutrack.rig.status.StatusLine` thread writing to the null device every
 ``--period`` seconds, ``--pairs`` times (alternating, so that a change in the machine's
 load shows in both), and prints median, p99 and max lateness and the missed deadlines of
-each run. Figures are printed, never asserted; on a shared machine compare the medians and
+each run, and the time one line's work takes (what the thread holds the interpreter lock
+for once a second). Figures are printed, never asserted; on a shared machine compare the medians and
 p99 of the pairs, the max is the other processes'.
 """
 
@@ -15,7 +16,9 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +32,19 @@ from pneutrack.rig.log import ChunkedLog
 from pneutrack.rig.loop import run_loop
 from pneutrack.rig.sim import SimBackend
 from pneutrack.rig.status import LoopView, StatusLine
+
+
+def _line_cost_us(view: LoopView) -> float:
+    """Median time of :meth:`StatusLine.line` over 1000 rows: what the thread holds the
+    interpreter lock for once a second [us]."""
+    times = []
+    for _ in range(200):
+        view.rows = 1000
+        status = StatusLine(view, sys.stderr)
+        t0 = time.perf_counter_ns()
+        status.line()
+        times.append(time.perf_counter_ns() - t0)
+    return float(np.median(times)) * 1e-3
 
 
 def main() -> None:
@@ -62,6 +78,8 @@ def main() -> None:
                     log.close()
                 la = r.timing.lateness_us
                 lines = status.lines if status is not None else 0
+                if status is not None and pair == 0:
+                    print(f"one line's work (1000 rows): {_line_cost_us(view):.1f} us")
                 print(
                     f"pair {pair} {'with   ' if with_status else 'without'} status line "
                     f"({lines:3d} lines): lateness us median {la.median:6.1f} p99 {la.p99:7.1f} "

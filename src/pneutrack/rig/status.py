@@ -19,10 +19,13 @@ lateness over the same samples; ``missed`` counts every missed deadline since th
 row (the watchdog trips at N).
 
 The thread's work per line is a few numpy reductions over at most one second of samples
-(tens of microseconds) and one write. It runs under normal scheduling even when the loop
-has SCHED_FIFO (it drops its own inherited policy), and it only takes the interpreter lock
-while the loop sleeps between samples, so it delays no sample by more than that work;
-``benchmarks/bench_status_line.py`` measures the loop's lateness with and without it.
+and one write (about 140 us of interpreter time on a loaded 2-CPU machine:
+``benchmarks/bench_status_line.py``, which also measures the loop's lateness with and
+without the line). It runs under normal scheduling even when the loop has SCHED_FIFO (it
+drops its own inherited policy). It can take the interpreter lock only while the loop
+sleeps between samples (the loop holds it while it computes and spins), so a line delays
+the sample after it by at most that work, less than the 200 us that
+:class:`~pneutrack.rig.clock.MonotonicClock` spins before each deadline.
 """
 
 from __future__ import annotations
