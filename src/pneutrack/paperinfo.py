@@ -19,14 +19,14 @@ fig8a as two files); the claims of :mod:`pneutrack.report.claims` read both form
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from pneutrack._types import CONTROLLERS
 from pneutrack.errors import ScenarioError
 
-__all__ = ["PaperInfo", "figure_number", "parse_paper", "paper_toml", "toml_string"]
+__all__ = ["PaperInfo", "check_keys", "figure_number", "parse_paper", "paper_toml", "toml_string"]
 
 _PANEL = re.compile(r"\s*\([^()]*\)\s*$")
 _TABLE_KEYS = {"figure", "controllers", "compare_with", "also"}
@@ -134,10 +134,17 @@ def _figure(where: str, key: str, fig: object) -> str:
     return fig
 
 
-def _keys(where: str, table: Mapping[str, Any], allowed: set[str]) -> None:
+def check_keys(
+    where: str, table: Mapping[str, Any], allowed: set[str], required: Collection[str] = ()
+) -> None:
+    """Refuse a key of ``table`` outside ``allowed`` and a missing ``required`` one, in one
+    line each (scenario files and their ``[paper]`` table)."""
     for k in table:
         if k not in allowed:
             raise ScenarioError(f"{where}: unknown key {k!r}, allowed {', '.join(sorted(allowed))}")
+    for k in required:
+        if k not in table:
+            raise ScenarioError(f"{where}: missing key {k!r}")
 
 
 def parse_paper(where: str, name: str, data: Mapping[str, Any]) -> PaperInfo:
@@ -165,7 +172,7 @@ def parse_paper(where: str, name: str, data: Mapping[str, Any]) -> PaperInfo:
     tw = f"{where} [paper]"
     if not isinstance(tab, Mapping):
         raise ScenarioError(f"{tw} must be a table")
-    _keys(tw, tab, _TABLE_KEYS)
+    check_keys(tw, tab, _TABLE_KEYS)
     fig = _figure(tw, "figure", tab.get("figure", ""))
     pc = _controllers(tw, "controllers", tab.get("controllers", []))
     cw = tab.get("compare_with", "")
@@ -182,7 +189,7 @@ def parse_paper(where: str, name: str, data: Mapping[str, Any]) -> PaperInfo:
         aw = f"{tw} also[{i}]"
         if not isinstance(item, Mapping):
             raise ScenarioError(f"{aw} must be a table {{ figure, controllers }}")
-        _keys(aw, item, {"figure", "controllers"})
+        check_keys(aw, item, {"figure", "controllers"})
         if not item.get("figure") or not item.get("controllers"):
             raise ScenarioError(f"{aw}: give a figure and a non-empty list of controllers")
         also.append(

@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from collections.abc import Collection, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -60,7 +60,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pneutrack.errors import ScenarioError
-from pneutrack.paperinfo import PaperInfo, paper_toml, parse_paper, toml_string
+from pneutrack.paperinfo import PaperInfo, check_keys, paper_toml, parse_paper, toml_string
 from pneutrack.params import RigParams, read_toml
 from pneutrack.waveforms import (
     KINDS,
@@ -335,17 +335,6 @@ def _num(
     return float(value)
 
 
-def _keys(
-    where: str, table: Mapping[str, Any], allowed: set[str], required: Collection[str]
-) -> None:
-    for k in table:
-        if k not in allowed:
-            raise ScenarioError(f"{where}: unknown key {k!r}, allowed {', '.join(sorted(allowed))}")
-    for k in required:
-        if k not in table:
-            raise ScenarioError(f"{where}: missing key {k!r}")
-
-
 def _array(where: str, key: str, table: Mapping[str, Any], what: str) -> list[Any]:
     """``table[key]`` (default empty), which must be a TOML array of ``what``."""
     value = table.get(key, [])
@@ -377,7 +366,7 @@ def parse_scenario(
     """
     top = {"name", "description", "duration", "derived_from", "paper", "paper_figure",
            "paper_controllers", "F_ref", "x_ref", "metrics"}  # fmt: skip
-    _keys(f"scenario {source}", data, top, {"name", "duration"})
+    check_keys(f"scenario {source}", data, top, {"name", "duration"})
     name = data["name"]
     if not isinstance(name, str) or not name:
         raise ScenarioError(f"scenario {source}: name must be a non-empty string")
@@ -394,7 +383,7 @@ def parse_scenario(
         tw = f"{where} [{ch}_ref]"
         if not isinstance(tab, Mapping):
             raise ScenarioError(f"{tw} must be a table")
-        _keys(tw, tab, set(KINDS), set())
+        check_keys(tw, tab, set(KINDS), set())
         for kind, cls in KINDS.items():
             shape = "{ " + ", ".join(k for k, _, _ in cls.KEYS) + " }"
             for i, item in enumerate(_array(tw, kind, tab, f"tables {shape}")):
@@ -405,7 +394,7 @@ def parse_scenario(
     met = data.get("metrics", {})
     if not isinstance(met, Mapping):
         raise ScenarioError(f"{where} [metrics] must be a table")
-    _keys(f"{where} [metrics]", met, {"steady"}, set())
+    check_keys(f"{where} [metrics]", met, {"steady"}, set())
     windows: list[tuple[float, float]] = []
     for i, win in enumerate(_array(f"{where} [metrics]", "steady", met, "[t0, t1] windows")):
         w = f"{where} [metrics] steady[{i}]"
@@ -437,7 +426,7 @@ def _component(
     base: str | Path | None,
 ) -> Component:
     """One component of kind ``cls`` from its TOML table (``w`` names it in messages)."""
-    _keys(w, item, {k for k, _, _ in cls.KEYS}, [k for k, _, d in cls.KEYS if d is REQUIRED])
+    check_keys(w, item, {k for k, _, _ in cls.KEYS}, [k for k, _, d in cls.KEYS if d is REQUIRED])
     kw: dict[str, Any] = {}
     for key, kind, default in cls.KEYS:
         v = item.get(key, default)

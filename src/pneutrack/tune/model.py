@@ -151,16 +151,10 @@ def evaluate(rig: RigParams, s: Setting, scenario: Scenario) -> Evaluation:
 
     from pneutrack.design import assemble, design
     from pneutrack.discrete import build_controller
-    from pneutrack.linear import plant_ss
-    from pneutrack.lti import SS
     from pneutrack.metrics import run_metrics
     from pneutrack.plant import make_plant
-    from pneutrack.robustness import (
-        closed_loop_poles,
-        feedback_part,
-        frequency_matrix,
-        loop_margins,
-    )
+    from pneutrack.robustness import closed_loop_poles, feedback_part, loop_margins, plant_model
+    from pneutrack.robustness_curves import loop_response
     from pneutrack.sim import simulate
 
     t0 = time.perf_counter()
@@ -180,14 +174,9 @@ def evaluate(rig: RigParams, s: Setting, scenario: Scenario) -> Evaluation:
     m = run_metrics(res, steps=scenario.steps, steady=scenario.steady, scenario=scenario.name,
                     controller=s.controller, plant="rig", u_max=prig.valve.u_max)  # fmt: skip
     d = design(drig)
-    A, B, C = plant_ss(drig.paper)
-    P = SS(A, B, C, np.zeros((2, 2)))
+    P = plant_model(d, "H")
     K = feedback_part(assemble(d, s.controller), 2)
-    jw = np.asarray(1j * OMEGA, dtype=np.complex128)
-    Pj, Kj = frequency_matrix(P, jw), frequency_matrix(K, jw)
-    S = np.linalg.inv(np.eye(2)[None] + Kj @ Pj)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        loop = 1.0 / np.diagonal(S, axis1=1, axis2=2) - 1.0
+    loop = loop_response(d, s.controller, "H", OMEGA).loop  # each valve's, 1/S_ii - 1
     margins, _ = loop_margins(P, K)
     k = slice(None, None, DECIMATE)
     return Evaluation(
