@@ -34,7 +34,7 @@ depend on how the samples are split into tasks or over which workers they run.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -190,12 +190,12 @@ def _names(where: str, key: str, v: object) -> list[str]:
 
 
 def _nominal(rig: RigParams, table: str, key: str, where: str) -> float:
-    tab = getattr(rig, table, None)
-    if tab is None or table not in rig.to_dict():
+    tables = rig.to_dict()
+    if table not in tables:
         raise ParameterError(
-            f"{where}: unknown rig table {table!r}: allowed {', '.join(sorted(rig.to_dict()))}"
+            f"{where}: unknown rig table {table!r}: allowed {', '.join(sorted(tables))}"
         )
-    known = rig.to_dict()[table]
+    known = tables[table]
     if key not in known:
         raise ParameterError(f"{where}: unknown key {key!r}: allowed {', '.join(sorted(known))}")
     v = known[key]
@@ -339,9 +339,3 @@ def load_spec(path: str | Path, rig: RigParams) -> SweepSpec:
     p = Path(path)
     data = read_toml(p, "sweep spec", ParameterError)
     return parse_spec(data, rig, str(p), p.parent)
-
-
-def sample_indices(spec: SweepSpec, done: Sequence[int] = ()) -> list[int]:
-    """The sample indices still to run."""
-    finished = set(done)
-    return [i for i in range(spec.n) if i not in finished]

@@ -19,7 +19,7 @@ thing a saved file does not carry (the page says so).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -185,8 +185,3 @@ def evaluate(rig: RigParams, s: Setting, scenario: Scenario) -> Evaluation:
         u_max=prig.valve.u_max, metrics=m, loop=np.asarray(loop), poles=closed_loop_poles(P, K),
         margins=margins, seconds=time.perf_counter() - t0,
     )  # fmt: skip
-
-
-def setting_fields() -> tuple[str, ...]:
-    """Every control of a setting, in order."""
-    return tuple(f.name for f in fields(Setting))
