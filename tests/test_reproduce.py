@@ -27,6 +27,7 @@ from pneutrack.errors import ParameterError, ScenarioError
 from pneutrack.report.claims import evaluate_claims
 from pneutrack.report.summary import BEYOND, BEYOND_LABEL, ReproduceSummary
 from pneutrack.reproduce import plan, rebuild, reproduce
+from pneutrack.reproduce.output import foreign_files
 from pneutrack.results import read_json
 from pneutrack.scenarios import PaperInfo, load_scenario
 
@@ -351,6 +352,10 @@ def test_end_to_end_reproduce_pins_the_verdicts(tmp_path: Path) -> None:
     assert len(summary["friction_study"]) == 13
     assert "coincidence" in v["fig8-std-e_f"]["explanation"]
     assert (out / "figures" / "friction.png").is_file()
+    # Every file it wrote is one a reproduction writes: the same command run again replaces
+    # the tree (the friction figure was once missing from that list, and a second run of
+    # the README's command was refused).
+    assert foreign_files(out) == []
     html = (out / "report.html").read_text(encoding="utf-8")
     assert 'id="friction"' in html and "As explained under" in html
     # One run per experiment: no two runs of the same references, controller and options.

@@ -39,7 +39,7 @@ _TOP_FILES = frozenset({SUMMARY, "summary.md", "report.html"})
 _FIGURES = ("png", "svg")
 _SCENARIO_FILES = frozenset(
     f"{stem}.{ext}"
-    for stem in ("overlay", "controllers", "decoupling", "robustness")
+    for stem in ("overlay", "controllers", "decoupling", "robustness", "friction")
     for ext in _FIGURES
 )
 _RUN_FILES = frozenset(
@@ -82,10 +82,11 @@ def foreign_files(d: Path) -> list[str]:
     """Entries under ``d`` (relative paths, sorted) that no reproduction writes.
 
     A reproduction writes ``metrics.json``, ``summary.md`` and ``report.html`` at the top,
-    figures (``overlay``, ``controllers``, ``decoupling``, ``robustness``; PNG or SVG) one
-    level down, and run directories (:mod:`pneutrack.results` plus ``metrics.json`` and
-    ``figure.*``) two levels down (and ``report.html``, which ``pneutrack report`` writes
-    into a run directory). Symbolic links and anything deeper are foreign.
+    figures (``overlay``, ``controllers``, ``decoupling``, ``robustness``, ``friction``; PNG
+    or SVG) one level down, and run directories (:mod:`pneutrack.results` plus
+    ``metrics.json`` and ``figure.*``) two levels down (and ``report.html``, which
+    ``pneutrack report`` writes into a run directory). Symbolic links and anything deeper
+    are foreign.
     """
     found: list[str] = []
     levels = (_TOP_FILES, _SCENARIO_FILES, _RUN_FILES)
