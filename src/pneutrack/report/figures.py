@@ -84,7 +84,7 @@ def style_axes(ax: Axes, ylabel: str, title: str | None = None, xlabel: str | No
     if xlabel:
         ax.set_xlabel(xlabel)
     if title:
-        ax.set_title(title, fontsize=10, loc="left")
+        ax.set_title(title, fontsize=10, loc="left", y=1.0)  # fixed: no search past ticks
     for side in ("top", "right"):
         ax.spines[side].set_visible(False)
 
@@ -409,15 +409,26 @@ PNG_COLORS = 64
 (a fourth of the RGBA PNG's bytes, measured on a reproduction's 57 figures)."""
 
 
-def _palette_png(rgba_png: bytes) -> bytes:
-    """``rgba_png`` as an optimized palette PNG of :data:`PNG_COLORS` colours (Pillow, which
-    matplotlib itself depends on)."""
+def _palette_png(fig: Figure) -> bytes:
+    """``fig`` drawn by Agg, as a palette PNG of :data:`PNG_COLORS` colours (Pillow, which
+    matplotlib itself depends on).
+
+    The canvas's RGBA buffer goes straight to the quantizer: no RGBA PNG is encoded and
+    decoded on the way, and zlib runs at its default level (``optimize`` cost eight times
+    the encoding for 16 % fewer bytes). Together a third of a figure's time
+    (``benchmarks/bench_figures.py``).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from PIL import Image
 
-    with Image.open(io.BytesIO(rgba_png)) as im:
-        pal = im.convert("RGB").quantize(colors=PNG_COLORS, method=Image.Quantize.FASTOCTREE)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()  # type: ignore[no-untyped-call]  # (matplotlib's Agg canvas is unannotated)
+    w, h = canvas.get_width_height(physical=True)
+    rgba = canvas.buffer_rgba()  # type: ignore[no-untyped-call]
+    im = Image.frombuffer("RGBA", (w, h), rgba, "raw", "RGBA", 0, 1)
+    pal = im.convert("RGB").quantize(colors=PNG_COLORS, method=Image.Quantize.FASTOCTREE)
     buf = io.BytesIO()
-    pal.save(buf, format="PNG", optimize=True)
+    pal.save(buf, format="PNG", dpi=(_DPI, _DPI))
     return buf.getvalue()
 
 
@@ -426,9 +437,12 @@ def render(fig: Figure, formats: Sequence[str] = ("png", "svg")) -> dict[str, by
     is a palette image (:func:`_palette_png`)."""
     out: dict[str, bytes] = {}
     for fmt in formats:
+        if fmt == "png":
+            out[fmt] = _palette_png(fig)
+            continue
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=_DPI, metadata={"Date": None} if fmt == "svg" else None)
-        out[fmt] = _palette_png(buf.getvalue()) if fmt == "png" else buf.getvalue()
+        out[fmt] = buf.getvalue()
     return out
 
 
