@@ -301,6 +301,13 @@ def _rk4(
         X[1] = 0.0
 
 
+_FRICTION_STATES = np.array([False, True])
+"""The friction states :func:`plant_step` hands :func:`_rk4`, read from an array at run
+time: a constant ``True`` or ``False`` is typed as a literal, and numba compiled ``_rk4``
+(with its four inlined right-hand sides) once for each (about 4 s apiece on a fresh
+install, ``benchmarks/bench_overhead.py``)."""
+
+
 @njit(cache=True)
 def plant_step(
     kind: int, pp: Array, X: Array, u: Array, h: float, mode: int, work: Array
@@ -341,6 +348,7 @@ def plant_step(
     (module docstring): no gas is added or removed after the step.
     """
     n = X.shape[0]
+    stuck, sliding = _FRICTION_STATES[1], _FRICTION_STATES[0]
     fb = _breakaway(kind, pp)
     fd = _drive(X, pp)
     if pp[I_VISCOUS_ONLY] != 0.0:
@@ -354,7 +362,7 @@ def plant_step(
         save = work[5]
         for i in range(n):
             save[i] = X[i]
-        _rk4(kind, pp, X, u, h, True, 0.0, work)
+        _rk4(kind, pp, X, u, h, stuck, 0.0, work)
         fd1 = _drive(X, pp)
         if abs(fd1) > fb:
             # Breakaway within the step: stay stuck up to the interpolated instant at
@@ -365,8 +373,8 @@ def plant_step(
             for i in range(n):
                 X[i] = save[i]
             if theta > 0.0:
-                _rk4(kind, pp, X, u, theta * h, True, 0.0, work)
-            _rk4(kind, pp, X, u, (1.0 - theta) * h, False, 1.0 if fd1 > 0.0 else -1.0, work)
+                _rk4(kind, pp, X, u, theta * h, stuck, 0.0, work)
+            _rk4(kind, pp, X, u, (1.0 - theta) * h, sliding, 1.0 if fd1 > 0.0 else -1.0, work)
             mode = 0
     else:
         v0 = X[1]
@@ -379,7 +387,7 @@ def plant_step(
         save = work[5]
         for i in range(n):
             save[i] = X[i]
-        _rk4(kind, pp, X, u, h, False, sg, work)
+        _rk4(kind, pp, X, u, h, sliding, sg, work)
         v1 = X[1]
         if v1 * sg <= 0.0 and pp[I_VISCOUS_ONLY] == 0.0:
             theta = 1.0
@@ -387,18 +395,18 @@ def plant_step(
                 theta = v0 / (v0 - v1)
             for i in range(n):
                 X[i] = save[i]
-            _rk4(kind, pp, X, u, theta * h, False, sg, work)
+            _rk4(kind, pp, X, u, theta * h, sliding, sg, work)
             X[1] = 0.0
             fd = _drive(X, pp)
             rest = (1.0 - theta) * h
             if abs(fd) <= fb:
                 mode = 1
                 if rest > 0.0:
-                    _rk4(kind, pp, X, u, rest, True, 0.0, work)
+                    _rk4(kind, pp, X, u, rest, stuck, 0.0, work)
             else:
                 mode = 0
                 if rest > 0.0:
-                    _rk4(kind, pp, X, u, rest, False, 1.0 if fd > 0.0 else -1.0, work)
+                    _rk4(kind, pp, X, u, rest, sliding, 1.0 if fd > 0.0 else -1.0, work)
     # Flush decaying velocities to zero before they turn subnormal (subnormal arithmetic
     # is ~100x slower, and a spool at rest decays toward 0 as exp(-zeta wn t)).
     for i in (1, 7, 9):
