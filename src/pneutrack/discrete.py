@@ -91,7 +91,7 @@ def controller_step(
     controller_update(S, n, w.shape[0], u_max, xc, scratch[0], scratch[1], u, scratch)
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False)
 def controller_outputs(
     S: Array, n: int, xc: Array, w: Array, scratch: Array
 ) -> None:  # pragma: no cover - compiled
@@ -138,7 +138,7 @@ def controller_outputs(
         r += 4
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False)
 def controller_update(
     S: Array,
     n: int,

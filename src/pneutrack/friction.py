@@ -99,7 +99,7 @@ FC_LEN = _XBUF + NAVG_MAX
 MODE_NAMES = ("off", "trials", "holding")
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _pulse_value(fc: Array, j: int) -> float:  # pragma: no cover - compiled
     """Sample ``j`` of the current trial in units of beta_max (0 in the rest phase)."""
     non = int(fc[_NON])
@@ -113,7 +113,7 @@ def _pulse_value(fc: Array, j: int) -> float:  # pragma: no cover - compiled
     return 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _start_trial(fc: Array, q: float, sgn: float, a: float) -> None:  # pragma: no cover
     """A pulse of area ``q`` (beta_max x samples, amplitude ``a``) in direction ``sgn``."""
     fc[_QT] = q
@@ -123,7 +123,7 @@ def _start_trial(fc: Array, q: float, sgn: float, a: float) -> None:  # pragma: 
     fc[_PHASE] = 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _x_mean(fc: Array, navg: int) -> float:  # pragma: no cover - compiled
     """Mean of the last ``navg`` position readings (the ring)."""
     s = 0.0

@@ -51,7 +51,7 @@ def hold(va: float, vb: float, delay: int, u_prev: Array, ua: Array) -> None:  #
         ua[1] = vb
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _status(X: Array) -> int:  # pragma: no cover - compiled
     """``STATUS_NAN`` if a state is NaN or infinite, else ``STATUS_PRESSURE`` if a chamber
     pressure is outside (0, P_CEILING], else ``STATUS_OK``."""
