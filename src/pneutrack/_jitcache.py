@@ -1,8 +1,9 @@
 """Keep numba's on-disk cache consistent across modules.
 
 numba's cache of a compiled function is keyed on its own source file only. The simulator
-loop (sim.py) inlines the plant (plant/kernels.py, which inlines plant/valves.py and the
-constants of plant/packed.py) and the controller kernel (discrete.py), so an edit or
+loop (sim.py) holds the plant compiled into it (plant/kernels.py, which inlines
+plant/valves.py and the constants of plant/packed.py) and the machine code of the
+controller kernel (discrete.py) it calls, linked into its cache entry, so an edit or
 upgrade of one of them alone would leave sim.py's cached loop running the old plant.
 On import of the package, :func:`ensure_fresh` hashes the kernel sources with the numba
 version (:func:`numba_version`, read without importing numba) and, if the hash
