@@ -13,6 +13,7 @@ design's robustness added.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 from pneutrack import __version__
@@ -29,18 +30,29 @@ from pneutrack.shaping import ReferenceShaping
 __all__ = ["controller_document", "export_design"]
 
 
+@functools.lru_cache(maxsize=16)
+def _hold_commands(rig: RigParams) -> tuple[tuple[float, ...] | None, ...]:
+    """Each plant's holding commands, once per rig: a reproduction writes the controller
+    file of every run, and building both plants for each (the virtual rig calibrated
+    anew) was 68 plants for 34 runs."""
+    from pneutrack.plant import make_plant
+
+    out: list[tuple[float, ...] | None] = []
+    for name in PLANTS:
+        try:
+            out.append(tuple(float(v) for v in make_plant(rig, name).equilibrium.u0))
+        except PneutrackError:
+            out.append(None)
+    return tuple(out)
+
+
 def _u_hold(rig: RigParams) -> dict[str, JSON]:
     """The valve commands [V about the centre] that hold the operating point, per plant
     (the plants' equilibria; None where a plant cannot be built for this rig)."""
-    from pneutrack.plant import make_plant
-
-    out: dict[str, JSON] = {}
-    for name in PLANTS:
-        try:
-            out[name] = [float(v) for v in make_plant(rig, name).equilibrium.u0]
-        except PneutrackError:
-            out[name] = None
-    return out
+    return {
+        name: None if u is None else list(u)
+        for name, u in zip(PLANTS, _hold_commands(rig), strict=True)
+    }
 
 
 def controller_document(ctrl: StateSpaceController, rig: RigParams) -> JsonDict:
