@@ -367,7 +367,7 @@ def test_killing_the_server_stops_the_loop_fast_in_safe_state_with_log(
     # must not report centre counts it never got taken.
     c = be.calibration.centre_counts
     assert be.command_counts != (c, c)
-    ss = [e["event"] for e in be.events if e["event"].startswith("safe_state")]
+    ss = [str(e["event"]) for e in be.events if str(e["event"]).startswith("safe_state")]
     assert ss[0] == "safe_state" and set(ss[1:]) == {"safe_state_failed"}, be.events
     assert res.backend["final_command_counts"] == list(be.command_counts)
     back = read_log_csv(tmp_path / "log.csv")

@@ -20,9 +20,9 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
-__all__ = ["UnfinishedRun", "process_record", "unfinished_run"]
+__all__ = ["ProcessRecord", "UnfinishedRun", "process_record", "unfinished_run"]
 
 _PROC = Path("/proc")  # Linux: /proc/PID/stat tells a live process from a zombie or a reuse
 
@@ -47,13 +47,23 @@ def _boot_id() -> str | None:
         return None
 
 
-def process_record() -> dict[str, Any]:
+class ProcessRecord(TypedDict, total=False):
+    """A run's process, as its manifest's ``process`` holds it (:func:`process_record`)."""
+
+    pid: int
+    host: str
+    started_utc: str
+    start_ticks: int  # Linux: the process's start after boot, in clock ticks
+    boot_id: str  # Linux: the kernel's boot id
+
+
+def process_record() -> ProcessRecord:
     """The manifest's ``process`` of a run starting now: pid, host, start time.
 
     On Linux also the process's start time after boot and the boot id, so that a pid
     reused after the run died, or a host restarted since, is not taken for the run.
     """
-    rec: dict[str, Any] = {
+    rec: ProcessRecord = {
         "pid": os.getpid(),
         "host": socket.gethostname(),
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from pneutrack._types import JsonDict
 from pneutrack.commands._common import add_controller, add_design_overrides, add_rig, load_rig_args
 
 if TYPE_CHECKING:
@@ -169,7 +170,7 @@ def design_export(
     anti_windup: bool,
     shaping: bool = False,
     friction_comp: bool = False,
-) -> dict[str, Any]:
+) -> JsonDict:
     """What ``--export`` writes and ``--json`` prints.
 
     The controller file of :func:`pneutrack.export.export_design` (``docs/controller-file.md``;
@@ -179,7 +180,7 @@ def design_export(
     """
     from pneutrack.export import export_design
 
-    data: dict[str, Any] = export_design(
+    data: JsonDict = export_design(
         rig, name, method=method, anti_windup=anti_windup, shaping=shaping,
         friction_comp=friction_comp,
     )  # fmt: skip

@@ -33,11 +33,11 @@ import enum
 import math
 from abc import ABC, abstractmethod
 from types import TracebackType
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from pneutrack._types import JSON, JsonDict
 from pneutrack.errors import RigFault
 from pneutrack.rig.clock import Clock
 from pneutrack.sensors import Calibration
@@ -86,7 +86,7 @@ class RigBackend(ABC):
         self.state = LifecycleState.UNCONFIGURED
         c = calibration.centre_counts
         self.command_counts: tuple[int, int] = (c, c)
-        self.events: list[dict[str, Any]] = []  # JSON-ready lifecycle events
+        self.events: list[JsonDict] = []  # JSON-ready lifecycle events
         self.fault_reason: str | None = None
 
     # --- hooks a back-end implements -----------------------------------------------------
@@ -128,7 +128,7 @@ class RigBackend(ABC):
         return {}
 
     # --- lifecycle -----------------------------------------------------------------------
-    def _event(self, what: str, **info: Any) -> None:
+    def _event(self, what: str, **info: JSON) -> None:
         self.events.append({"event": what, **info})
 
     def configure(self) -> None:

@@ -102,7 +102,7 @@ def make_document(doc: Any, rig: RigParams, scenario: str, save_dir: Path) -> No
     )  # fmt: skip
     from bokeh.plotting import figure
 
-    state: dict[str, Any] = {"setting": Setting.of(rig, scenario)}
+    state: dict[str, Setting] = {"setting": Setting.of(rig, scenario)}
     scenarios = {n: load_scenario(n) for n in SCENARIOS}
     if scenario not in scenarios:
         scenarios[scenario] = load_scenario(scenario)
@@ -187,8 +187,8 @@ def make_document(doc: Any, rig: RigParams, scenario: str, save_dir: Path) -> No
         s = state["setting"]
         show(evaluate(rig, s, scenarios[s.scenario]))
 
-    sliders: dict[str, Any] = {}
-    fields_: dict[str, Any] = {}
+    sliders: dict[str, Slider] = {}
+    fields_: dict[str, TextInput] = {}
     s0 = state["setting"]
 
     def set_value(name: str, value: float) -> bool:
