@@ -168,3 +168,23 @@ def test_the_layer_test_sees_every_kind_of_import() -> None:
 def test_module_size(path: Path) -> None:
     n = len(path.read_text(encoding="utf-8").splitlines())
     assert n <= MAX_LINES, f"{path.relative_to(PACKAGE)} has {n} lines (at most {MAX_LINES})"
+
+
+UNTYPED = "dict[str, Any]"
+MAX_UNTYPED = 14
+"""At most this many ``dict[str, Any]`` in the package: TOML tables as read, keyword
+arguments built for a constructor, free-form metadata. What flows after the metrics is
+typed (frozen dataclasses with ``to_dict``, ``JsonDict`` for JSON)."""
+TYPED_FLOW = ("metrics", "report", "reproduce")
+"""Where no ``dict[str, Any]`` may appear: from the metrics through the claims to the
+reports."""
+
+
+def test_untyped_dicts_stay_few_and_out_of_the_typed_flow() -> None:
+    counts = {
+        p: p.read_text(encoding="utf-8").count(UNTYPED) for p in sorted(PACKAGE.rglob("*.py"))
+    }
+    total = sum(counts.values())
+    assert total <= MAX_UNTYPED, {str(p.relative_to(PACKAGE)): n for p, n in counts.items() if n}
+    flow = [p for p, n in counts.items() if n and p.relative_to(PACKAGE).parts[0] in TYPED_FLOW]
+    assert flow == [], flow
