@@ -406,7 +406,7 @@ def decoupling_figure(
 
 PNG_COLORS = 64
 """Colours of the palette PNGs: line plots in a few colours, antialiased, need no more
-(a fourth of the RGBA PNG's bytes, measured on a reproduction's 57 figures)."""
+(a third of the RGBA PNG's bytes, measured on fig8a's run figure and overlay)."""
 
 
 def _palette_png(fig: Figure) -> bytes:
