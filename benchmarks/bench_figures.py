@@ -4,13 +4,14 @@ Run:  python benchmarks/bench_figures.py [--repeats N]
 
 The reproduction draws 48 figures (34 runs, 10 overlays, 4 study and design figures):
 they were 90 % of its CPU time. This prints, for fig8a on the virtual rig (the three
-paper controllers and the row beyond the paper), the median time of
+paper controllers) and for two of the design's frequency figures, the median time of
 
 - building the figure (``report.figures.run_figure`` / ``overlay_figure``),
 - drawing it and encoding the palette PNG with today's ``report.figures.render``,
 - the same with the baseline render kept here, the one before this benchmark existed:
   ``savefig`` to an RGBA PNG, decoded again by Pillow, quantized, re-encoded with
-  ``optimize=True``,
+  ``optimize=True``, and on a logarithmic frequency axis matplotlib's eight minor ticks
+  per decade (now two, at 2 and 5),
 
 and the ratio baseline / now, both measured in this run, alternating figure by figure.
 The PNG sizes are printed too (the baseline's ``optimize`` bought 16 % fewer bytes).
@@ -27,10 +28,16 @@ from typing import Any
 
 
 def baseline_render(fig: Any) -> bytes:
-    """The PNG path before this benchmark: RGBA PNG, decoded, quantized, re-encoded."""
+    """The PNG path before this benchmark: RGBA PNG, decoded, quantized, re-encoded; and a
+    log x axis with matplotlib's default minor ticks (eight per decade)."""
+    from matplotlib.ticker import LogLocator
     from PIL import Image
 
     from pneutrack.report.figures import _DPI, PNG_COLORS
+
+    for ax in fig.axes:
+        if ax.get_xscale() == "log":
+            ax.xaxis.set_minor_locator(LogLocator(subs="auto"))
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=_DPI)
@@ -58,6 +65,21 @@ def runs() -> dict[str, Any]:
     return out
 
 
+def frequency_responses() -> tuple[Any, Any]:
+    """The three paper controllers' frequency responses and broken loops (Table 1)."""
+    import numpy as np
+
+    from pneutrack.design import design
+    from pneutrack.loops import frequency_response
+    from pneutrack.params import RigParams
+    from pneutrack.robustness_curves import loop_responses
+
+    d = design(RigParams())
+    names = ["p", "noninteracting", "proposed"]
+    w = np.logspace(-1, 3, 300)
+    return [frequency_response(d, c, w) for c in names], loop_responses(d, names)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
@@ -65,6 +87,7 @@ def main() -> None:
     from pneutrack.report import figures as fg
 
     results = runs()
+    frs, loops = frequency_responses()
     figures: dict[str, Callable[[], Any]] = {
         "run figure (6 panels)": lambda: fg.run_figure(
             results["proposed"],
@@ -76,6 +99,8 @@ def main() -> None:
         "overlay (6 panels, 3 controllers)": lambda: fg.overlay_figure(
             results, title="fig8a", steady=[(3.0, 5.0)]
         ),
+        "controllers (4 log-frequency panels)": lambda: fg.controller_figure(frs),
+        "robustness (4 log-frequency panels)": lambda: fg.robustness_figure(loops),
     }
     print(f"medians of {a.repeats}; seconds per figure")
     print(f"{'figure':<36s} {'build':>7s} {'base':>7s} {'now':>7s} {'ratio':>6s}  PNG kB base/now")

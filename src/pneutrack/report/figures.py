@@ -78,6 +78,13 @@ def new_figure(width: float, height: float, top: float = 0.9, bottom: float = 0.
 
 
 def style_axes(ax: Axes, ylabel: str, title: str | None = None, xlabel: str | None = None) -> None:
+    """Grid, labels and title; a logarithmic x axis (plot first) gets minor ticks at 2 and
+    5 of each decade only (the default eight per decade were 60 % of a four-panel frequency
+    figure's drawing time, ``benchmarks/bench_figures.py``)."""
+    if ax.get_xscale() == "log":
+        from matplotlib.ticker import LogLocator
+
+        ax.xaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
     ax.grid(True, color="#dddddd", linewidth=0.6)
     ax.set_axisbelow(True)
     ax.set_ylabel(ylabel)
@@ -325,7 +332,7 @@ def robustness_figure(responses: Sequence[LoopResponse]) -> Figure:
     style_axes(axs[0, 0], "|l_i| [dB]", "loop gain of each channel (thick u_a, thin u_b)")
     style_axes(axs[1, 0], "phase of l_i [deg]", xlabel="angular frequency ω [rad/s]")
     style_axes(axs[0, 1], "σ(S_in) [dB]",
-               "sensitivity at the plant input: largest (thick), smallest")  # fmt: skip
+               "input sensitivity: largest σ (thick), smallest (thin)")  # fmt: skip
     style_axes(axs[1, 1], "σ(T_in) [dB]", "complementary sensitivity",
                "angular frequency ω [rad/s]")  # fmt: skip
     axs[0, 0].set_ylim(bottom=-80.0)
