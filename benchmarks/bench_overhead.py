@@ -13,7 +13,8 @@ Measures, for this checkout and, in the same run, for a baseline revision (defau
    ``build_controller(rig, "proposed")`` for rigs that differ in ``[paper] B`` (nothing
    cached), median over 20 rigs after one warm-up;
 3. ``python -m pneutrack reproduce`` warm (median of N) and on a fresh copy of the package
-   (no ``__pycache__``: no bytecode and no numba cache, as after ``pip install``);
+   (no ``__pycache__``: no bytecode and no numba cache, as after ``pip install``); for
+   this checkout also warm with its figures built but not rasterized (:data:`UNRASTERED`);
 4. the floors no change to pneutrack can lower, as whole processes in the same run:
    importing numba and calling one cached one-line ``@njit`` function (numba loads its
    type and target registries on the first call of any compiled function, ~0.5 s), and
@@ -138,6 +139,28 @@ def has_option(src: Path, command: str, option: str) -> bool:
     return option in out
 
 
+UNRASTERED = r"""
+import sys
+from pneutrack.report import figures
+figures.render = lambda fig, formats=("png", "svg"): {f: b"" for f in formats}
+from pneutrack.cli import main
+sys.exit(main(["reproduce", "--out", sys.argv[1]]))
+"""
+"""``reproduce`` with every figure built but not drawn or encoded (the forked workers
+inherit the patched ``render``): what the reproduction costs apart from rasterizing."""
+
+
+def run_code(src: Path, code: str, args: list[str], cwd: Path) -> float:
+    """Wall time [s] of ``python -c CODE ARGS`` with ``src`` first on the path."""
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    t0 = time.perf_counter()
+    subprocess.run(
+        [sys.executable, "-c", code, *args], cwd=cwd, env=env, check=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    return time.perf_counter() - t0
+
+
 def setup_times(src: Path) -> tuple[float, float]:
     env = {**os.environ, "PYTHONPATH": str(src)}
     out = subprocess.run(
@@ -168,10 +191,13 @@ def measure(
         for v, src in versions.items():
             clear_caches(src)
             add(v, "reproduce_fresh", run(src, ["reproduce", "--out", str(work / v / "f")], work))
+        head = list(versions)[-1]
         for i in range(repeats):
             for v, src in versions.items():
                 out = str(work / v / f"w{i}")
                 add(v, "reproduce_warm", run(src, ["reproduce", "--out", out], work))
+            out = str(work / head / f"u{i}")
+            add(head, "reproduce_unrastered", run_code(versions[head], UNRASTERED, [out], work))
     no_report = {v: has_option(src, "simulate", "--no-report") for v, src in versions.items()}
     for v, src in versions.items():
         run(src, [*sim_args, "--out", str(work / v / "sim-warmup")], work)
@@ -220,6 +246,7 @@ def main() -> None:
         ("new rig: calibration + build [ms]", "setup_new_rig", 1e3, "<= 20 ms"),
         ("new rig: calibration alone [ms]", "calibration_new_rig", 1e3, ""),
         ("reproduce, warm [s]", "reproduce_warm", 1.0, "<= 5 s"),
+        ("  figures built, not rasterized [s]", "reproduce_unrastered", 1.0, ""),
         ("reproduce, fresh copy (no caches) [s]", "reproduce_fresh", 1.0, "<= 12 s"),
     ]
     for label, key, scale, target in rows:
