@@ -31,7 +31,14 @@ from pneutrack.report.summary import (
     row_base,
 )
 from pneutrack.reproduce.friction_study import friction_point, study_frictions, study_scenario
-from pneutrack.reproduce.output import staged
+from pneutrack.reproduce.output import (
+    CONTROLLERS,
+    DECOUPLING,
+    FRICTION,
+    OVERLAY,
+    ROBUSTNESS,
+    staged,
+)
 from pneutrack.reproduce.planning import RunSpec, plan
 from pneutrack.reproduce.summary import (
     StepResponses,
@@ -235,8 +242,8 @@ def overlay(
     from pneutrack.report import figures as fg
 
     base = Path(out) / scenario
-    fg.save(fg.overlay_figure(results, title=title, steady=steady), base / "overlay", svg=svg)
-    return str(base / "overlay.png")
+    fg.save(fg.overlay_figure(results, title=title, steady=steady), base / OVERLAY, svg=svg)
+    return str(base / f"{OVERLAY}.png")
 
 
 def paper_controllers(rows: Iterable[str]) -> list[str]:
@@ -270,14 +277,14 @@ def design_figures(out: str, rig: RigParams, controllers: Sequence[str], svg: bo
         return np.diagonal(m, axis1=1, axis2=2)
 
     fdir = Path(out) / "figures"
-    fg.save(fg.controller_figure(frs), fdir / "controllers", svg=svg)
+    fg.save(fg.controller_figure(frs), fdir / CONTROLLERS, svg=svg)
     fg.save(
         fg.decoupling_figure(frs, H_YR=diag(eval_diag(d.H_YR, s)), Hm=diag(eval_diag(d.Hm, s))),
-        fdir / "decoupling",
+        fdir / DECOUPLING,
         svg=svg,
     )
     lrs = loop_responses(d, controllers)
-    fg.save(fg.robustness_figure(lrs), fdir / "robustness", svg=svg)
+    fg.save(fg.robustness_figure(lrs), fdir / ROBUSTNESS, svg=svg)
     return str(fdir)
 
 
@@ -322,8 +329,8 @@ def friction_figures(out: str, points: Sequence[FrictionPoint], rig: RigParams, 
 
     d = Path(out) / "figures"
     d.mkdir(parents=True, exist_ok=True)
-    fg.save(friction_figure(points, rig.paper.F_c, rig.friction.F_s), d / "friction", svg=svg)
-    return str(d / "friction.png")
+    fg.save(friction_figure(points, rig.paper.F_c, rig.friction.F_s), d / FRICTION, svg=svg)
+    return str(d / f"{FRICTION}.png")
 
 
 def write_reports(out: Path, summary: ReproduceSummary) -> None:

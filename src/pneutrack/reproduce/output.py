@@ -37,11 +37,15 @@ SUMMARY = "metrics.json"
 
 _TOP_FILES = frozenset({SUMMARY, "summary.md", "report.html"})
 _FIGURES = ("png", "svg")
-_SCENARIO_FILES = frozenset(
-    f"{stem}.{ext}"
-    for stem in ("overlay", "controllers", "decoupling", "robustness", "friction")
-    for ext in _FIGURES
-)
+OVERLAY, CONTROLLERS, DECOUPLING, ROBUSTNESS, FRICTION = (
+    "overlay", "controllers", "decoupling", "robustness", "friction",
+)  # fmt: skip
+"""Stems of the figures a reproduction writes one level down: ``OUT/<scenario>/overlay``,
+``OUT/figures/<the others>``. The writers (:mod:`pneutrack.reproduce.execution`) name
+their files by these constants, so the files a reproduction may replace are the ones it
+writes (the friction figure was once written but missing here)."""
+FIGURE_STEMS = (OVERLAY, CONTROLLERS, DECOUPLING, ROBUSTNESS, FRICTION)
+_SCENARIO_FILES = frozenset(f"{stem}.{ext}" for stem in FIGURE_STEMS for ext in _FIGURES)
 _RUN_FILES = frozenset(
     {"rig.toml", "scenario.toml", "controller.json", "log.csv", "manifest.json", "metrics.json"}
     | {f"figure.{ext}" for ext in _FIGURES}
