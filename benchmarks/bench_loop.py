@@ -29,6 +29,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +43,15 @@ from pneutrack.rig.loop import LoopResult, run_loop
 from pneutrack.rig.protocol import load_key
 from pneutrack.rig.sim import SimBackend
 from pneutrack.rig.udp_client import UdpBackend
+
+
+def at_rest(seconds: float, controller: str) -> tuple[RigParams, np.ndarray, Any]:
+    """Table 1's rig, references holding its operating point for ``seconds`` and the
+    sampled ``controller``: the run at rest both loop benchmarks time."""
+    rig = RigParams()
+    n = int(round(seconds / rig.timing.Ts))
+    refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
+    return rig, refs, build_controller(rig, controller)
 
 
 def _report(name: str, r: LoopResult) -> None:
@@ -79,10 +89,8 @@ def main() -> None:
         request_realtime_priority(args.rt_priority) if args.rt_priority else "default scheduling"
     )
 
-    rig = RigParams()
-    n = int(round(args.seconds / rig.timing.Ts))
-    refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
-    ctrl = build_controller(rig, args.controller)
+    rig, refs, ctrl = at_rest(args.seconds, args.controller)
+    n = len(refs)
     print(
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"load {os.getloadavg()[0]:.2f}, Python {platform.python_version()}; "

@@ -22,10 +22,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_loop import at_rest  # a sibling script: benchmarks/ is sys.path[0]
 
 from pneutrack._types import LOOP_CHANNELS
-from pneutrack.discrete import build_controller
-from pneutrack.params import RigParams
 from pneutrack.plant import make_plant
 from pneutrack.rig.clock import MonotonicClock
 from pneutrack.rig.log import ChunkedLog
@@ -54,10 +53,8 @@ def main() -> None:
     ap.add_argument("--period", type=float, default=1.0, help="seconds between lines")
     ap.add_argument("--controller", default="proposed")
     args = ap.parse_args()
-    rig = RigParams()
-    n = int(round(args.seconds / rig.timing.Ts))
-    refs = np.tile([rig.paper.F0, rig.paper.x0], (n, 1))
-    ctrl = build_controller(rig, args.controller)
+    rig, refs, ctrl = at_rest(args.seconds, args.controller)
+    n = len(refs)
     print(
         f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}; {args.controller}, "
         f"{args.seconds:g} s at {1 / rig.timing.Ts:g} Hz, log on, line every {args.period:g} s"
