@@ -85,16 +85,17 @@ def copy_src(rev: str | None, dest: Path) -> Path:
 
 def run(src: Path, args: list[str], cwd: Path) -> float:
     """Wall time [s] of ``python -m pneutrack ARGS`` with ``src`` first on the path."""
+    return _timed(src, ["-m", "pneutrack", *args], cwd)
+
+
+def _timed(src: Path, argv: list[str], cwd: Path) -> float:
+    """Wall time [s] of ``python ARGV`` with ``src`` first on the path, output discarded."""
     env = {**os.environ, "PYTHONPATH": str(src)}
     t0 = time.perf_counter()
     subprocess.run(
-        [sys.executable, "-m", "pneutrack", *args],
-        cwd=cwd,
-        env=env,
-        check=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+        [sys.executable, *argv], cwd=cwd, env=env, check=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
     return time.perf_counter() - t0
 
 
@@ -118,14 +119,11 @@ def floors(work: Path, repeats: int) -> dict[str, float]:
         "floor_numba": "import floor_mod; floor_mod.one(1.0)",
         "floor_matplotlib": "import matplotlib.figure",
     }
-    env = {**os.environ, "PYTHONPATH": str(d)}
-    subprocess.run([sys.executable, "-c", cases["floor_numba"]], env=env, check=True)  # cache
+    run_code(d, cases["floor_numba"], [], d)  # fills numba's cache
     out: dict[str, list[float]] = {k: [] for k in cases}
     for _ in range(repeats):
         for key, code in cases.items():
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-c", code], env=env, check=True)
-            out[key].append(time.perf_counter() - t0)
+            out[key].append(run_code(d, code, [], d))
     return {k: statistics.median(v) for k, v in out.items()}
 
 
@@ -152,13 +150,7 @@ inherit the patched ``render``): what the reproduction costs apart from rasteriz
 
 def run_code(src: Path, code: str, args: list[str], cwd: Path) -> float:
     """Wall time [s] of ``python -c CODE ARGS`` with ``src`` first on the path."""
-    env = {**os.environ, "PYTHONPATH": str(src)}
-    t0 = time.perf_counter()
-    subprocess.run(
-        [sys.executable, "-c", code, *args], cwd=cwd, env=env, check=True,
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    return time.perf_counter() - t0
+    return _timed(src, ["-c", code, *args], cwd)
 
 
 def setup_times(src: Path) -> tuple[float, float]:
