@@ -383,7 +383,7 @@ def parse_scenario(
         tw = f"{where} [{ch}_ref]"
         if not isinstance(tab, Mapping):
             raise ScenarioError(f"{tw} must be a table")
-        check_keys(tw, tab, set(KINDS), set())
+        check_keys(tw, tab, set(KINDS))
         for kind, cls in KINDS.items():
             shape = "{ " + ", ".join(k for k, _, _ in cls.KEYS) + " }"
             for i, item in enumerate(_array(tw, kind, tab, f"tables {shape}")):
@@ -394,7 +394,7 @@ def parse_scenario(
     met = data.get("metrics", {})
     if not isinstance(met, Mapping):
         raise ScenarioError(f"{where} [metrics] must be a table")
-    check_keys(f"{where} [metrics]", met, {"steady"}, set())
+    check_keys(f"{where} [metrics]", met, {"steady"})
     windows: list[tuple[float, float]] = []
     for i, win in enumerate(_array(f"{where} [metrics]", "steady", met, "[t0, t1] windows")):
         w = f"{where} [metrics] steady[{i}]"
